@@ -1,0 +1,45 @@
+"""The `ugw` command: a thin dispatcher over the subcommand modules.
+
+Subcommand modules keep their top-level imports light (numpy, the config) and import the
+heavy machinery (gtsam, Dask, OpenCV) inside `run`, so `ugw --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ugw_slam.cli.common import add_common_arguments, run_command
+
+#: (name, module, one-line help). Each module follows `ugw_slam.cli.common.Subcommand`.
+SUBCOMMANDS: list[tuple[str, str, str]] = [
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ugw",
+        description="UGW-SLAM: autonomous plate exploration and mapping with ultrasonic "
+                    "guided waves. Every subcommand writes result.json, config.toml and "
+                    "figures into --out.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, module_name, help_text in SUBCOMMANDS:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module_name)
+        module = importlib.import_module(module_name)
+        module.add_arguments(p)
+        add_common_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module = importlib.import_module(args._module)
+    return run_command(module, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""What every `ugw` subcommand shares: --config/--seed/--out, result files, clean errors.
+
+A subcommand module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+``run(args, config, out) -> int``. `run_command` resolves the configuration (defaults, then
+the TOML file, then flags the module maps in ``config_overrides(args)``), creates the output
+directory, writes ``config.toml`` there *before* the work starts, and turns any `UgwError`
+into one line on stderr with exit code 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from ugw_slam.config import Config
+from ugw_slam.errors import UgwError
+
+
+class Subcommand(Protocol):
+    NAME: str
+    HELP: str
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace, config: Config, out: Path) -> int: ...
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("common options")
+    g.add_argument("--config", metavar="FILE.toml", type=Path,
+                   help="configuration file; keys not given keep the Table 3.1 defaults")
+    g.add_argument("--seed", type=int, default=None,
+                   help="random seed (default: the config's seed, 0)")
+    g.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output directory (default: runs/<subcommand>-<timestamp>)")
+
+
+def resolve_config(args: argparse.Namespace,
+                   overrides: Callable[[argparse.Namespace], dict[str, Any]] | None) -> Config:
+    config = Config.from_toml(args.config) if args.config is not None else Config()
+    changes: dict[str, Any] = dict(overrides(args)) if overrides is not None else {}
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    return config.replace(**changes) if changes else config
+
+
+def output_dir(name: str, out: Path | None) -> Path:
+    if out is None:
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / f"{name}-{stamp}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UgwError(f"{out}: cannot create output directory ({exc.strerror})") from None
+    return out
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write JSON with numpy values converted and NaN/inf as null."""
+    path.write_text(json.dumps(_jsonable(data), indent=1) + "\n", encoding="utf-8")
+
+
+def run_command(module: Any, args: argparse.Namespace) -> int:
+    try:
+        config = resolve_config(args, getattr(module, "config_overrides", None))
+        out = output_dir(module.NAME, args.out)
+        config.write(out / "config.toml")
+        return int(module.run(args, config, out))
+    except UgwError as exc:
+        print(f"ugw {module.NAME}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"ugw {module.NAME}: interrupted", file=sys.stderr)
+        return 130
