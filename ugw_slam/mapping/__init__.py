@@ -1,0 +1,1 @@
+"""Plate mapping: beamforming map, rectangle estimate, masks, grids and coverage."""

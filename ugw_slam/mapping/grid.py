@@ -1,0 +1,78 @@
+"""Regular grid layout shared by the occupancy, in-plate and radius grids."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.errors import GeometryError
+from ugw_slam.geometry import as_points
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """An (ny, nx) grid of square cells; cell (i, j) has its centre at
+    origin + ((j + 0.5)·cell, (i + 0.5)·cell), so row i runs along y and column j along x."""
+
+    origin: tuple[float, float]
+    cell: float
+    shape: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.cell) and self.cell > 0):
+            raise GeometryError(f"grid cell size must be positive, got {self.cell}")
+        if len(self.shape) != 2 or min(self.shape) < 1:
+            raise GeometryError(f"grid shape must be two positive ints, got {self.shape}")
+        if not np.all(np.isfinite(self.origin)):
+            raise GeometryError(f"grid origin must be finite, got {self.origin}")
+
+    @classmethod
+    def around(cls, center: ArrayLike, half_extent: float, cell: float) -> GridSpec:
+        """Square grid of side 2·half_extent centred on `center` (e.g. the start position)."""
+        c = as_points(center, "grid centre")[0]
+        n = int(np.ceil(2.0 * half_extent / cell))
+        return cls((float(c[0] - n * cell / 2), float(c[1] - n * cell / 2)), float(cell), (n, n))
+
+    @classmethod
+    def covering(cls, bounds: tuple[float, float, float, float], cell: float,
+                 margin: float = 0.0) -> GridSpec:
+        """Grid covering (xmin, ymin, xmax, ymax) plus a margin on every side."""
+        x0, y0, x1, y1 = bounds
+        nx = int(np.ceil((x1 - x0 + 2 * margin) / cell))
+        ny = int(np.ceil((y1 - y0 + 2 * margin) / cell))
+        return cls((x0 - margin, y0 - margin), float(cell), (ny, nx))
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) for matplotlib's imshow(origin='lower')."""
+        ny, nx = self.shape
+        return (self.origin[0], self.origin[0] + nx * self.cell,
+                self.origin[1], self.origin[1] + ny * self.cell)
+
+    def centers(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(X, Y) cell-centre coordinates, each (ny, nx)."""
+        ny, nx = self.shape
+        xs = self.origin[0] + (np.arange(nx) + 0.5) * self.cell
+        ys = self.origin[1] + (np.arange(ny) + 0.5) * self.cell
+        return np.meshgrid(xs, ys)
+
+    def index(self, points: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """(rows, cols) of the cells holding `points`; GeometryError if any lies outside."""
+        p = as_points(points)
+        j = np.floor((p[:, 0] - self.origin[0]) / self.cell).astype(np.intp)
+        i = np.floor((p[:, 1] - self.origin[1]) / self.cell).astype(np.intp)
+        ny, nx = self.shape
+        bad = (i < 0) | (i >= ny) | (j < 0) | (j >= nx)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise GeometryError(f"point ({p[k, 0]:.3f}, {p[k, 1]:.3f}) m lies outside the grid "
+                                f"x∈[{self.extent[0]:.3f}, {self.extent[1]:.3f}], "
+                                f"y∈[{self.extent[2]:.3f}, {self.extent[3]:.3f}]")
+        return i, j
+
+    def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
+        p = as_points(points)
+        x0, x1, y0, y1 = self.extent
+        return (p[:, 0] >= x0) & (p[:, 0] < x1) & (p[:, 1] >= y0) & (p[:, 1] < y1)
