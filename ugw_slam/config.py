@@ -97,6 +97,17 @@ class SensingConfig(_Section):
     prominence_percentile: float = _num(80.0, 0.0, 100.0, doc="k of Algorithm 3 [%]")
     a0_weight: float = _num(1.0, 0.0, doc="A0 weight in the propagation model")
     s0_weight: float = _num(0.2, 0.0, doc="S0 weight in the propagation model")
+    r_oversample: int = _num(2, 1, 16, doc="correlation grid step is r_step / r_oversample "
+                             "(z'(r) oscillates with period ≈ λ_A0/2 ≈ 1 cm)")
+    crosstalk_window_start: float = _num(80e-6, 0.0, 0.01,
+                                         doc="signal zeroed before this time [s]")
+    crosstalk_window_end: float = _num(120e-6, 0.0, 0.01,
+                                       doc="end of the raised-cosine ramp to 1 [s]")
+    no_echo_sigma: float = _num(5.0, 0.0, 100.0,
+                                doc="no echo when max envelope < this × noise std of z'(r)")
+    pursuit_iterations: int = _num(8, 1, 100, doc="matching-pursuit atoms per signal")
+    pursuit_relative_threshold: float = _num(0.3, 0.0, 1.0, lo_open=True,
+                                             doc="first echo: nearest atom ≥ this × strongest")
 
 
 @dataclass(frozen=True)
@@ -113,6 +124,10 @@ class SimulationConfig(_Section):
     velocity_scale: float = _num(1.0, 0.5, 2.0, doc="true/model velocity ratio (mismatch)")
     outlier_rate: float = _num(0.0, 0.0, 1.0, doc="share of measurements with a spurious echo")
     dropout_rate: float = _num(0.0, 0.0, 1.0, doc="share of measurements with a dropped echo")
+    crosstalk_amplitude: float = _num(10.0, 0.0, 1e4,
+                                      doc="direct-wave peak over the strongest echo peak")
+    crosstalk_ringdown: float = _num(15e-6, 0.0, 1e-3, lo_open=True,
+                                     doc="transducer ring-down time constant [s]")
 
 
 @dataclass(frozen=True)
@@ -131,6 +146,13 @@ class MappingConfig(_Section):
     logodds_clamp: float = _num(6.0, 0.0, 50.0, lo_open=True, doc="|log-odds| bound")
     theta_step_deg: float = _num(0.5, 0.01, 10.0, doc="beamforming map angle step [deg]")
     grid_margin: float = _num(2.2, 0.0, 50.0, doc="grid half-extent around the start [m]")
+    r_step: float = _num(0.005, 0.0005, 0.05, doc="beamforming map r step [m]")
+    doa_outside: float = _num(0.8, 0.5, 1.0, hi_open=True,
+                              doc="ch. 4 DOA model: outside probability far beyond the edge")
+    doa_reach: float = _num(0.5, 0.0, 10.0,
+                            doc="ch. 4 DOA model: reach beyond the echo circle [m]")
+    doa_refresh: int = _num(1, 1, 1000,
+                            doc="ch. 4 grid: recompute the edge estimate every N updates")
 
 
 @dataclass(frozen=True)
@@ -148,6 +170,18 @@ class ExplorerConfig(_Section):
     max_distance: float = _num(30.0, 0.0, 1e4, lo_open=True, doc="hard path-length limit [m]")
     start_x: float = _num(0.2, doc="sensor start in the plate frame [m]")
     start_y: float = _num(0.2, doc="sensor start in the plate frame [m]")
+    grid_half_extent: float | None = _num(None, 0.0, 50.0, lo_open=True,
+                                          doc="grid half side around the start [m]; "
+                                              "None: mapping.grid_margin")
+    safety_margin: float | None = _num(None, 0.0, 1.0,
+                                       doc="least echo-proven edge clearance along a path "
+                                           "[m]; None: sensing blind range + 1.5 cm")
+    echo_gate: float = _num(0.03, 0.0, 10.0,
+                            doc="drop a first echo this far above the bound of earlier ones [m]")
+    outside_threshold: float = _num(0.8, 0.5, 1.0,
+                                    doc="grid value above which a cell is known outside")
+    bootstrap_measurements: int = _num(3, 1, 100,
+                                       doc="measurements at the start until a cell is in-plate")
 
 
 @dataclass(frozen=True)
@@ -171,12 +205,47 @@ class BackendConfig(_Section):
 
     section = "backend"
 
-    kind: str = _choice("ground-truth", ("ground-truth", "factor-graph", "ekf"))
+    kind: str = _choice("ground-truth", ("ground-truth", "factor-graph", "ekf", "dead-reckoning"))
     odometry_translation_noise: float = _num(0.05, 0.0, 1.0,
                                              doc="std per metre travelled, share [-]")
     odometry_rotation_noise_deg_per_m: float = _num(2.0, 0.0, 90.0, doc="[deg/m]")
     echo_range_sigma: float = _num(0.01, 0.0, 1.0, lo_open=True, doc="echo range std [m]")
     huber_k: float = _num(1.345, 0.0, 100.0, lo_open=True, doc="Huber threshold [σ]")
+    odometry_turn_noise: float = _num(0.01, 0.0, 1.0,
+                                      doc="yaw std per radian turned, share [-]")
+    odometry_min_sigma: float = _num(1e-4, 0.0, 1.0, lo_open=True,
+                                     doc="floor of the odometry translation std [m]")
+    odometry_min_yaw_sigma_deg: float = _num(0.01, 0.0, 90.0, lo_open=True,
+                                             doc="floor of the odometry yaw std [deg]")
+    initial_pose_sigma: float = _num(0.001, 0.0, 10.0, lo_open=True,
+                                     doc="std of the known start position [m]")
+    initial_yaw_sigma_deg: float = _num(0.1, 0.0, 180.0, lo_open=True,
+                                        doc="std of the known start heading [deg]")
+    external_pose_sigma: float = _num(0.005, 0.0, 10.0, lo_open=True,
+                                      doc="AR-tag / tracker position std [m]")
+    external_yaw_sigma_deg: float = _num(1.0, 0.0, 180.0, lo_open=True,
+                                         doc="AR-tag / tracker heading std [deg]")
+    plate_prior_sigma: float = _num(0.05, 0.0, 10.0, lo_open=True,
+                                    doc="std of the initial edge offsets r_k [m]")
+    plate_prior_theta_sigma_deg: float = _num(3.0, 0.0, 90.0, lo_open=True,
+                                              doc="std of the initial plate angle θ0 [deg]")
+    echo_gate: float = _num(0.15, 0.0, 10.0, lo_open=True,
+                            doc="largest |predicted − measured| echo accepted [m]")
+    further_echoes: bool = False
+    plate_stable_tolerance: float = _num(0.02, 0.0, 10.0, lo_open=True,
+                                         doc="largest corner change of a stable estimate [m]")
+    plate_stable_count: int = _num(5, 1, 10000,
+                                   doc="consecutive stable rectangle estimates before seeding")
+    gate_sigmas: float = _num(3.0, 0.0, 100.0, lo_open=True,
+                              doc="gate widening per edge std, and the EKF innovation gate")
+    unseen_edge_sigma: float = _num(0.5, 0.0, 100.0, lo_open=True,
+                                    doc="prior std of an edge no stored echo supports [m]")
+    seen_edge_echoes: int = _num(3, 1, 10000, doc="stored echoes that make an edge 'seen'")
+    relinearize_threshold: float = _num(0.01, 0.0, 10.0, lo_open=True,
+                                        doc="iSAM2 relinearisation threshold of the poses")
+    relinearize_plate_theta_deg: float = _num(0.25, 0.0, 90.0, lo_open=True,
+                                              doc="iSAM2 relinearisation threshold of θ0 [deg]")
+    relinearize_skip: int = _num(1, 1, 1000, doc="iSAM2 relinearisation interval [updates]")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,60 @@
+"""Time one factor-graph (iSAM2) update at 1000 poses; prints one JSON line.
+
+A synthetic drive (CCW loops in the default plate, 5 %·ℓ / 2°/m odometry noise, one first
+echo per measurement) is fed to FactorGraphBackend; after `--warmup` measurements the next
+`--measure` calls of `add()` (odometry factor + echo factor + iSAM2 update + association)
+are timed (wall clock, and the thread's CPU time, which other load on the machine does not
+inflate). Target: median ≤ 5 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from ugw_slam.backends.echo_model import rectangle_params, rectangle_plate
+from ugw_slam.backends.factor_graph import FactorGraphBackend
+from ugw_slam.backends.synthetic import loop_drive
+from ugw_slam.config import BackendConfig
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--warmup", type=int, default=1000, help="poses before timing")
+    ap.add_argument("--measure", type=int, default=200, help="timed updates")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    cfg = BackendConfig()
+    n = args.warmup + args.measure
+    plate, drive = loop_drive(cfg, np.random.default_rng(args.seed), loops=n // 120 + 1)
+    perturb = np.array([np.deg2rad(1.0), 0.02, -0.03, 0.03, -0.02])
+    fg = FactorGraphBackend(cfg, (0.32, 0.0), drive.start)
+    ms, cpu_ms = [], []
+    for i in range(n):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        fg.add(drive.odometry[i], float(drive.echoes[i]))
+        if i >= args.warmup:
+            ms.append(1e3 * (time.perf_counter() - t0))
+            cpu_ms.append(1e3 * (time.thread_time() - c0))
+        if i == 50:
+            fg.initialize_plate(rectangle_plate(rectangle_params(plate) + perturb))
+    t0 = time.perf_counter()
+    fg.poses()
+    poses_ms = 1e3 * (time.perf_counter() - t0)
+    print(json.dumps({"bench": "isam2_update", "poses": args.warmup, "updates": len(ms),
+                      "median_ms": round(float(np.median(ms)), 3),
+                      "p90_ms": round(float(np.percentile(ms, 90)), 3),
+                      "max_ms": round(float(np.max(ms)), 3),
+                      "cpu_median_ms": round(float(np.median(cpu_ms)), 3),
+                      "cpu_max_ms": round(float(np.max(cpu_ms)), 3),
+                      "poses_readout_ms": round(poses_ms, 3),
+                      "relinearize_threshold": cfg.relinearize_threshold,
+                      "relinearize_skip": cfg.relinearize_skip,
+                      "relinearize_plate_theta_deg": cfg.relinearize_plate_theta_deg}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Echo-range factor: analytic Jacobians against gtsam's numerical derivative, shape checks."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from gtsam.utils.numerical_derivative import numericalDerivative21, numericalDerivative22
+
+from ugw_slam.backends.echo_model import (
+    echo_range,
+    rectangle_params,
+    rectangle_plate,
+    sensor_edge_distances,
+)
+from ugw_slam.backends.factors import checked, echo_range_factor
+from ugw_slam.errors import GeometryError
+from ugw_slam.geometry import Plate, line_distance, sensor_position
+
+X, L = gtsam.symbol("x", 7), gtsam.symbol("l", 0)
+UNIT = gtsam.noiseModel.Isotropic.Sigma(1, 1.0)
+
+
+def _values(pose: gtsam.Pose2, m: np.ndarray) -> gtsam.Values:
+    v = gtsam.Values()
+    v.insert(X, pose)
+    v.insert(L, m)
+    return v
+
+
+def _random_case(rng: np.random.Generator) -> tuple[gtsam.Pose2, np.ndarray, np.ndarray, int,
+                                                   float]:
+    pose = gtsam.Pose2(*rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi))
+    m = np.concatenate([[rng.uniform(-np.pi, np.pi)], rng.uniform(-1.0, 2.0, 4)])
+    return pose, m, rng.uniform(-0.5, 0.5, 2), int(rng.integers(4)), float(rng.uniform(0, 1))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_echo_range_jacobians_match_numerical_derivative(seed: int) -> None:
+    pose, m, offset, edge, d = _random_case(np.random.default_rng(seed))
+    factor = echo_range_factor(X, L, d, edge, offset, UNIT)
+
+    def h(p: gtsam.Pose2, mm: np.ndarray) -> np.ndarray:
+        return factor.unwhitenedError(_values(p, mm))
+
+    numeric_pose = numericalDerivative21(h, pose, m, 1e-6)
+    numeric_plate = numericalDerivative22(h, pose, m, 1e-6)
+    linear = factor.linearize(_values(pose, m))
+    a, _ = linear.jacobian()  # σ = 1: whitened = unwhitened; columns pose (3) then plate (5)
+    assert a.shape == (1, 8)
+    np.testing.assert_allclose(a[:, :3], numeric_pose, atol=1e-8)
+    np.testing.assert_allclose(a[:, 3:], numeric_plate, atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_state_jacobian_matches_finite_differences(seed: int) -> None:
+    """The additive (x, y, yaw) Jacobian the EKF uses, by central differences."""
+    pose, m, offset, edge, _ = _random_case(np.random.default_rng(100 + seed))
+    x = np.array([pose.x(), pose.y(), pose.theta()])
+    _, _, j_state, j_plate = echo_range(x, m, offset, edge)
+    eps = 1e-6
+    for i in range(3):
+        dx = np.zeros(3)
+        dx[i] = eps
+        num = (echo_range(x + dx, m, offset, edge)[0] - echo_range(x - dx, m, offset, edge)[0])
+        assert j_state[i] == pytest.approx(num / (2 * eps), abs=1e-8)
+    for i in range(5):
+        dm = np.zeros(5)
+        dm[i] = eps
+        num = (echo_range(x, m + dm, offset, edge)[0] - echo_range(x, m - dm, offset, edge)[0])
+        assert j_plate[i] == pytest.approx(num / (2 * eps), abs=1e-8)
+
+
+def test_error_is_edge_distance_of_sensor_minus_echo() -> None:
+    plate = Plate.rectangle(1.7, 1.0, np.deg2rad(25.0), (0.4, -0.3))
+    m = rectangle_params(plate)
+    pose, offset = np.array([0.8, 0.5, 0.3]), np.array([0.32, 0.05])
+    s = sensor_position(pose, offset)
+    r, theta = m[1:], m[0] + 0.5 * np.pi * np.arange(4)
+    expected = line_distance(s, r, theta)[0]
+    np.testing.assert_allclose(sensor_edge_distances(s, m), expected, atol=1e-12)
+    for edge in range(4):
+        f = echo_range_factor(X, L, 0.1, edge, offset, UNIT)
+        err = f.unwhitenedError(_values(gtsam.Pose2(*pose), m))
+        assert err[0] == pytest.approx(expected[edge] - 0.1, abs=1e-12)
+    # the nearest edge distance is the plate's signed distance (first echo of a perfect sensor)
+    assert expected.min() == pytest.approx(plate.signed_distance(s)[0], abs=1e-12)
+
+
+def test_rectangle_params_round_trip() -> None:
+    for angle in (0.0, 10.0, 44.0, 89.5, 135.0, -30.0):
+        plate = Plate.rectangle(1.7, 1.0, np.deg2rad(angle), (0.3, -0.2))
+        m = rectangle_params(plate)
+        assert 0.0 <= m[0] < np.pi / 2
+        np.testing.assert_allclose(
+            np.sort(rectangle_plate(m).corners, axis=0), np.sort(plate.corners, axis=0),
+            atol=1e-12)
+
+
+def test_rectangle_params_rejects_non_rectangle() -> None:
+    with pytest.raises(GeometryError, match="not a rectangle"):
+        rectangle_params(Plate(np.array([[0, 0], [2, 0], [1.5, 1], [0, 1.0]])))
+    with pytest.raises(GeometryError, match="rectangle"):
+        rectangle_params(Plate(np.array([[0, 0], [1, 0], [0, 1.0]])))
+
+
+def test_wrong_jacobian_shape_raises_instead_of_crashing() -> None:
+    one_d = checked(lambda v: (np.array([1.0]), [np.zeros(3)]), (3,), "bad factor")
+    factor = gtsam.CustomFactor(UNIT, [X], one_d)
+    values = gtsam.Values()
+    values.insert(X, gtsam.Pose2())
+    with pytest.raises(GeometryError, match=r"bad factor: Jacobian 0 has shape \(3,\)"):
+        factor.linearize(values)
+    assert factor.error(values) == pytest.approx(0.5)  # H=None path needs no Jacobian
+    missing = checked(lambda v: (np.array([1.0]), []), (3,), "short factor")
+    with pytest.raises(GeometryError, match="0 Jacobians for 1 keys"):
+        gtsam.CustomFactor(UNIT, [X], missing).linearize(values)
+
+
+def test_bad_edge_index_raises() -> None:
+    with pytest.raises(GeometryError, match="edge must be 0..3"):
+        echo_range_factor(X, L, 0.2, 4, (0.0, 0.0), UNIT)

@@ -1,0 +1,214 @@
+"""Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses and one rectangle landmark.
+
+Variables: x_i (Pose2) per measurement and one landmark m = (θ0, r0, r1, r2, r3) (Vector5):
+edge k is the line (r_k, θ0 + kπ/2) with outward normal (DESIGN.md).
+
+Why one rectangle landmark rather than four free (r, θ) lines: the plate model of the method
+is a rectangle (eq. 3.5, θ0 and four offsets), so five parameters carry exactly its degrees of
+freedom; perpendicularity holds by construction instead of through four extra soft
+constraint factors that would be nearly rigid and badly conditioned; the landmark is the
+same (θ0, r) the beamforming estimate hands over; and each echo factor stays binary
+(pose, landmark) with a 1×5 Jacobian — fewer Python factors, fewer keys per clique.
+
+Factors:
+- PriorFactorPose2 on the first pose (the known start ∘ first increment) and on any pose
+  with an external (AR-tag / tracker) measurement;
+- BetweenFactorPose2 for every odometry increment, diagonal std from `odometry_sigmas`;
+- PriorFactorVector on m from the rectangle estimate passed to `initialize_plate` (once);
+- echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust Huber
+  noise. Association: the first echo to the nearest edge under the current estimate, further
+  echoes (optional) to the edge with the closest prediction; gated per edge by
+  |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal (cheap: the
+  landmark is in the root clique). Echoes that arrive before the landmark exists are kept and
+  attached at initialisation; edges fewer than `seen_edge_echoes` of them support get the weak
+  prior `unseen_edge_sigma` (the beamforming estimate knows little about unexplored edges),
+  so their gate is wide until echoes pin them down.
+
+Each `update()` receives a fresh graph and only the new values (DESIGN.md, iSAM2 note).
+The landmark sits in every clique of the Bayes tree, so relinearising it re-eliminates the
+whole tree; the echo residual is linear in r_k, so only θ0 has a relinearisation threshold
+(`relinearize_plate_theta_deg`). Gauge: only the start prior and the odometry fix the global
+frame; echoes fix poses relative to the plate, so a slow common rotation of trajectory and
+plate (std ≈ 0.4° on the test drive) remains — compare after SE(2) alignment (trajectory.py)
+or give AR-tag poses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gtsam
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ugw_slam.backends.base import (
+    FloatArray,
+    as_external_pose,
+    as_increment,
+    as_offset,
+    odometry_sigmas,
+)
+from ugw_slam.backends.echo_model import (
+    as_echoes,
+    as_pose,
+    associate,
+    compose,
+    plate_prior_sigmas,
+    rectangle_params,
+    rectangle_plate,
+    seen_edges,
+)
+from ugw_slam.backends.factors import echo_range_factor
+from ugw_slam.config import BackendConfig, Config
+from ugw_slam.geometry import Plate, sensor_position
+
+PLATE_KEY = gtsam.symbol("l", 0)
+
+
+def pose_key(i: int) -> int:
+    return gtsam.symbol("x", i)
+
+
+def _pose2(p: FloatArray) -> gtsam.Pose2:
+    return gtsam.Pose2(float(p[0]), float(p[1]), float(p[2]))
+
+
+def _array(p: gtsam.Pose2) -> FloatArray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+class FactorGraphBackend:
+    """iSAM2 smoother; `poses()` are the smoothed x_1..t, `plate()` the landmark estimate."""
+
+    name = "factor-graph"
+
+    def __init__(self, config: BackendConfig, sensor_offset: ArrayLike = (0.0, 0.0),
+                 initial_pose: ArrayLike = (0.0, 0.0, 0.0), robust: bool = True) -> None:
+        self.config = config
+        self.offset = as_offset(sensor_offset)
+        self._start = as_pose(initial_pose, "initial_pose")
+        params = gtsam.ISAM2Params()
+        # The echo residual is linear in r_k, so only θ0 of the landmark ever needs
+        # relinearising; relinearising the landmark re-eliminates every clique (it is in all).
+        thresholds = gtsam.ISAM2ThresholdMap()
+        thresholds.insert(("x", np.full(3, config.relinearize_threshold)))
+        thresholds.insert(("l", np.array([math.radians(config.relinearize_plate_theta_deg)]
+                                         + [1e9] * 4)))
+        params.setRelinearizeThreshold(thresholds)
+        params.relinearizeSkip = config.relinearize_skip
+        self._isam = gtsam.ISAM2(params)
+        base = gtsam.noiseModel.Isotropic.Sigma(1, config.echo_range_sigma)
+        self._echo_noise = (gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Huber.Create(config.huber_k), base) if robust else base)
+        self._initial_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.initial_pose_sigma, config.initial_pose_sigma,
+             math.radians(config.initial_yaw_sigma_deg)]))
+        self._external_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.external_pose_sigma, config.external_pose_sigma,
+             math.radians(config.external_yaw_sigma_deg)]))
+        self._n = 0
+        self._pending: list[tuple[int, FloatArray]] = []
+        self._has_plate = False
+        self._poses_cache: FloatArray | None = None
+        self.echoes_used = 0
+        self.echoes_rejected = 0
+
+    @classmethod
+    def from_config(cls, config: Config, initial_pose: ArrayLike = (0.0, 0.0, 0.0),
+                    robust: bool = True) -> FactorGraphBackend:
+        """Backend section for the noise, robot section for the sensor offset."""
+        return cls(config.backend, (config.robot.sensor_offset_x, config.robot.sensor_offset_y),
+                   initial_pose, robust)
+
+    # -- measurements ---------------------------------------------------------------
+    def add(self, odometry_increment: ArrayLike, echo_m: float | ArrayLike | None,
+            external_pose: ArrayLike | None = None) -> None:
+        u = as_increment(odometry_increment)
+        echoes = as_echoes(echo_m)
+        ext = as_external_pose(external_pose)
+        i, key = self._n, pose_key(self._n)
+        graph = gtsam.NonlinearFactorGraph()
+        guess = compose(self.current_pose(), u)
+        if i == 0:
+            graph.add(gtsam.PriorFactorPose2(key, _pose2(guess), self._initial_noise))
+        else:
+            noise = gtsam.noiseModel.Diagonal.Sigmas(odometry_sigmas(u, self.config))
+            graph.add(gtsam.BetweenFactorPose2(pose_key(i - 1), key, _pose2(u), noise))
+        if ext is not None:
+            graph.add(gtsam.PriorFactorPose2(key, _pose2(ext), self._external_noise))
+            guess = ext
+        if self._has_plate and len(echoes):
+            self._add_echo_factors(graph, i, guess, self._plate_params(), echoes,
+                                   self._edge_gates())
+        elif len(echoes):
+            self._pending.append((i, echoes))
+        values = gtsam.Values()
+        values.insert(key, _pose2(guess))
+        self._isam.update(graph, values)
+        self._n += 1
+        self._poses_cache = None
+
+    def initialize_plate(self, plate: Plate) -> None:
+        """Insert the landmark with a prior at `plate` (a rectangle) and attach the stored
+        echoes. Only the first call counts: later rectangle estimates are built from the
+        backend's own poses and would count the same echoes twice."""
+        if self._has_plate:
+            return
+        m0 = rectangle_params(plate)
+        cfg = self.config
+        poses = self.poses()
+        index = [i for i, _ in self._pending]
+        seen = seen_edges(sensor_position(poses[index], self.offset).reshape(-1, 2),
+                          [e[0] for _, e in self._pending], m0, cfg.echo_gate,
+                          cfg.seen_edge_echoes)
+        sigmas = plate_prior_sigmas(seen, cfg.plate_prior_theta_sigma_deg,
+                                    cfg.plate_prior_sigma, cfg.unseen_edge_sigma)
+        graph = gtsam.NonlinearFactorGraph()
+        graph.add(gtsam.PriorFactorVector(PLATE_KEY, m0,
+                                          gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        gates = cfg.echo_gate + cfg.gate_sigmas * sigmas[1:]
+        for i, echoes in self._pending:
+            self._add_echo_factors(graph, i, poses[i], m0, echoes, gates)
+        self._pending = []
+        values = gtsam.Values()
+        values.insert(PLATE_KEY, m0)
+        self._isam.update(graph, values)
+        self._isam.update()  # a second Gauss-Newton step after the large correction
+        self._has_plate = True
+        self._poses_cache = None
+
+    def _edge_gates(self) -> FloatArray:
+        """echo_gate + gate_sigmas·σ(r_k) from the landmark marginal."""
+        var = np.diag(self._isam.marginalCovariance(PLATE_KEY))[1:]
+        return self.config.echo_gate + self.config.gate_sigmas * np.sqrt(var)
+
+    def _add_echo_factors(self, graph: gtsam.NonlinearFactorGraph, i: int, pose: FloatArray,
+                          m: FloatArray, echoes: FloatArray, gates: FloatArray) -> None:
+        pairs = associate(sensor_position(pose, self.offset), m, echoes, gates,
+                          self.config.further_echoes)
+        for edge, d in pairs:
+            graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
+                                        self._echo_noise))
+        self.echoes_used += len(pairs)
+        self.echoes_rejected += len(echoes) - len(pairs)
+
+    # -- estimates ------------------------------------------------------------------
+    def poses(self) -> FloatArray:
+        if self._poses_cache is None:
+            if self._n == 0:
+                self._poses_cache = np.zeros((0, 3))
+            else:
+                self._poses_cache = np.asarray(
+                    gtsam.utilities.extractPose2(self._isam.calculateEstimate()), dtype=float)
+        return self._poses_cache.copy()
+
+    def current_pose(self) -> FloatArray:
+        if self._n == 0:
+            return self._start.copy()
+        return _array(self._isam.calculateEstimatePose2(pose_key(self._n - 1)))
+
+    def _plate_params(self) -> FloatArray:
+        return np.asarray(self._isam.calculateEstimateVector(PLATE_KEY), dtype=float)
+
+    def plate(self) -> Plate | None:
+        return rectangle_plate(self._plate_params()) if self._has_plate else None
