@@ -1,0 +1,109 @@
+"""First-echo detectors: Algorithm 3 as written, matching pursuit, and their accuracy."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.signal import find_peaks, peak_prominences
+
+from ugw_slam.config import Config
+from ugw_slam.detectors import ProminenceDetector, PursuitDetector, _percentile
+from ugw_slam.errors import ConfigError
+from ugw_slam.sensing import SensingPipeline
+from ugw_slam.simulator import PulseEchoSimulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+from echo_accuracy import accuracy  # noqa: E402
+
+R = np.linspace(0.01, 2.0, 200)
+
+
+def _algorithm3(env: np.ndarray, k: float) -> int | None:
+    """Literal Algorithm 3 with scipy: peaks, prominences, percentile, peaks ≥ p, nearest."""
+    peaks, _ = find_peaks(env)
+    if peaks.size == 0:
+        return None
+    p = np.percentile(peak_prominences(env, peaks)[0], k)
+    return int(find_peaks(env, prominence=p)[0][0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, 200, elements=st.floats(0.0, 1.0)), st.floats(0.0, 100.0))
+def test_prominence_detector_is_algorithm_3(env: np.ndarray, k: float) -> None:
+    i = _algorithm3(env, k)
+    got = ProminenceDetector(R, k).detect(env, env, 0.0)
+    if i is None:
+        assert got is None
+    else:
+        assert abs(got - R[i]) <= 0.5 * (R[1] - R[0]) + 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.integers(1, 50), elements=st.floats(0, 10)), st.floats(0, 100))
+def test_percentile_matches_numpy(values: np.ndarray, k: float) -> None:
+    assert _percentile(values, k) == pytest.approx(np.percentile(values, k), abs=1e-12)
+
+
+def test_prominence_picks_the_nearest_prominent_peak() -> None:
+    env = np.zeros_like(R)
+    for centre, height in [(0.3, 0.2), (0.5, 1.0), (0.9, 0.8), (0.12, 0.02)]:
+        env += height * np.exp(-0.5 * ((R - centre) / 0.02) ** 2)
+    assert ProminenceDetector(R, 50.0).detect(env, env, 0.0) == pytest.approx(0.5, abs=0.01)
+    assert ProminenceDetector(R, 0.0).detect(env, env, 0.0) == pytest.approx(0.12, abs=0.01)
+    assert ProminenceDetector(R).detect(np.zeros_like(R), np.zeros_like(R), 0.0) is None
+
+
+def test_bad_detector_parameters_raise() -> None:
+    with pytest.raises(ConfigError, match="percentile"):
+        ProminenceDetector(R, 120.0)
+    with pytest.raises(ConfigError, match="Gram"):
+        PursuitDetector(R, np.eye(3))
+    with pytest.raises(ConfigError, match="detector"):
+        SensingPipeline.from_config(Config(), detector="magic")
+
+
+def test_pursuit_avoids_the_s0_ghost_that_fools_algorithm_3() -> None:
+    """Sensor 0.5 m from two edges: S0 ghosts at ≈0.57·d precede the true A0 echo."""
+    cfg = Config()
+    sim = PulseEchoSimulator.from_config(cfg)
+    z = sim.measure([0.85, 0.5], np.random.default_rng(0))
+    pursuit = SensingPipeline.from_config(cfg, "pursuit").process(z).first_echo
+    prominence = SensingPipeline.from_config(cfg, "prominence").process(z).first_echo
+    assert pursuit == pytest.approx(0.5, abs=0.01)
+    assert prominence == pytest.approx(0.57 * 0.5, abs=0.03)
+
+
+def test_pure_noise_is_no_echo() -> None:
+    pipe = SensingPipeline.from_config(Config())
+    rng = np.random.default_rng(4)
+    results = [pipe.process(rng.normal(size=pipe.n_samples)).first_echo for _ in range(20)]
+    assert results == [None] * 20
+
+
+@pytest.mark.parametrize("fs", [1.25e6, 500e3])
+def test_default_detector_accuracy_small_sample(fs: float) -> None:
+    """Done-means thresholds on a smaller sample: median ≤ 1 cm, ≥ 95 % within 3 cm."""
+    cfg = Config().replace(**{"signal.sampling_rate": fs})
+    rows = {row["detector"]: row for row in accuracy(cfg, positions=80, seed=11)}
+    best = rows[cfg.sensing.detector]
+    assert best["default"]
+    assert best["median_abs_error_m"] <= 0.01
+    assert best["share_within_3cm"] >= 0.95
+    assert rows["prominence"]["share_within_3cm"] < best["share_within_3cm"]
+
+
+@pytest.mark.parametrize("overrides", [{"simulation.velocity_scale": 1.03},
+                                       {"simulation.s0_weight": 0.4,
+                                        "simulation.a0_weight": 0.8}])
+def test_default_detector_tolerates_model_mismatch(overrides: dict) -> None:
+    """3 % velocity or 2× S0/A0 mismatch between truth and model: still ≥ 95 % within 3 cm."""
+    rows = {row["detector"]: row for row in accuracy(Config().replace(**overrides),
+                                                     positions=60, seed=5)}
+    assert rows["pursuit"]["median_abs_error_m"] <= 0.015
+    assert rows["pursuit"]["share_within_3cm"] >= 0.95

@@ -1,0 +1,173 @@
+"""SensingPipeline: received signal z(t) → EchoObservation (z'(r), z(r), d*).
+
+Steps (section 3.1.1 and 3.2.1): validate the record; remove the direct crosstalk near
+t = 0 with a smooth window, as the lab did (this is what limits detection below ≈ 15 cm);
+correlate with the propagation model over the r grid (eq. 3.1); take the Hilbert envelope
+(eq. 3.2); decide "no echo" when the envelope never rises above `no_echo_sigma` times the
+std that white noise alone gives z'(r) (1/√Σw², w the window); else run the first-echo
+detector.
+
+Signal checks (each a `SignalError` naming the problem): not 1-D real numbers, empty,
+NaN/inf, a stated sampling rate different from the pipeline's, fewer samples than one
+record (`signal.record_duration × signal.sampling_rate`), constant, or clipped (after the
+crosstalk window, three or more samples exactly at the largest magnitude, two of them
+adjacent; a clipped direct wave is harmless and accepted). A longer
+record is cut to one record. A record that is zero after the window is a documented
+"no echo" (`first_echo` None).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.detectors import FirstEchoDetector, ProminenceDetector, PursuitDetector
+from ugw_slam.echo import Correlator, crosstalk_window, envelope
+from ugw_slam.errors import ConfigError, SignalError
+from ugw_slam.observation import EchoObservation
+from ugw_slam.propagation import PropagationModel
+
+if TYPE_CHECKING:
+    from ugw_slam.config import Config
+
+FloatArray = NDArray[np.float64]
+CLIP_COUNT = 3
+
+
+def r_grid_from_config(cfg: Config) -> FloatArray:
+    """r grid (0, r_max] with step r_step / r_oversample [m]."""
+    step = cfg.sensing.r_step / cfg.sensing.r_oversample
+    n = int(np.floor(cfg.sensing.r_max / step + 1e-9))
+    if n < 4:
+        raise ConfigError(f"sensing.r_max={cfg.sensing.r_max:g}: need at least 4 grid steps "
+                          f"of {step:g} m")
+    return step * np.arange(1, n + 1)
+
+
+@dataclass(eq=False)
+class SensingPipeline:
+    """Signal processing of one measurement; build it with `from_config` (cached)."""
+
+    model: PropagationModel
+    correlator: Correlator
+    window: FloatArray
+    detector: FirstEchoDetector
+    no_echo_sigma: float = 5.0
+
+    @classmethod
+    def from_config(cls, cfg: Config, detector: str | None = None) -> SensingPipeline:
+        """Pipeline for the [material], [plate].thickness, [signal] and [sensing] sections.
+
+        `detector` overrides `sensing.detector` ("pursuit" or "prominence").
+        """
+        name = cfg.sensing.detector if detector is None else detector
+        key = (cfg.material, cfg.plate.thickness, cfg.signal, cfg.sensing, name)
+        if key not in _PIPELINES:
+            model = PropagationModel.from_config(cfg)
+            correlator = _correlator(cfg, model)
+            s = cfg.sensing
+            window = crosstalk_window(model.n_samples, model.sampling_rate,
+                                      s.crosstalk_window_start, s.crosstalk_window_end)
+            _PIPELINES[key] = cls(model, correlator, window,
+                                  make_detector(name, cfg, correlator), s.no_echo_sigma)
+        return _PIPELINES[key]
+
+    @property
+    def r_grid(self) -> FloatArray:
+        return self.correlator.r_grid
+
+    @property
+    def sampling_rate(self) -> float:
+        return self.model.sampling_rate
+
+    @property
+    def n_samples(self) -> int:
+        return self.model.n_samples
+
+    def __post_init__(self) -> None:
+        if not np.any(self.window > 0.0):
+            raise ConfigError("sensing.crosstalk_window_start: the window removes the whole "
+                              f"record ({self.n_samples / self.sampling_rate:g} s)")
+        #: `no_echo_sigma` × the std of z'(r) for white noise after the window.
+        self.noise_floor = self.no_echo_sigma / float(np.sqrt(np.sum(self.window**2)))
+        self._full = self.window >= 1.0
+
+    def prepare(self, signal: ArrayLike, sampling_rate: float | None = None) -> FloatArray:
+        """Validated, windowed record of `n_samples` (raises SignalError, see module doc)."""
+        z = _validated(signal, self.n_samples, self.sampling_rate, sampling_rate)
+        windowed = z * self.window
+        if self._full.any():
+            _check_clipping(z[self._full])
+        return windowed
+
+    def process(self, signal: ArrayLike, sampling_rate: float | None = None) -> EchoObservation:
+        """z(t) → EchoObservation with z'(r) (eq. 3.1), z(r) (eq. 3.2) and d* or None."""
+        z = self.prepare(signal, sampling_rate)
+        corr = self.correlator.correlation(z)
+        env = envelope(corr)
+        floor = self.noise_floor
+        first = None if env.max() < floor else self.detector.detect(corr, env, floor)
+        return EchoObservation(self.r_grid, corr, env, first)
+
+
+def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDetector:
+    """The detector called `name` for this configuration and r grid."""
+    if name == "prominence":
+        return ProminenceDetector(correlator.r_grid, cfg.sensing.prominence_percentile)
+    if name == "pursuit":
+        return PursuitDetector(correlator.r_grid, correlator.gram,
+                               cfg.sensing.pursuit_iterations,
+                               cfg.sensing.pursuit_relative_threshold)
+    raise ConfigError(f"sensing.detector: must be one of {', '.join(DETECTORS)}; got {name!r}")
+
+
+DETECTORS = ("pursuit", "prominence")
+_PIPELINES: dict[tuple, SensingPipeline] = {}
+_CORRELATORS: dict[tuple, Correlator] = {}
+
+
+def _correlator(cfg: Config, model: PropagationModel) -> Correlator:
+    s = cfg.sensing
+    key = (cfg.material, cfg.plate.thickness, cfg.signal, s.a0_weight, s.s0_weight,
+           s.r_max, s.r_step, s.r_oversample)
+    if key not in _CORRELATORS:
+        r = r_grid_from_config(cfg)
+        _CORRELATORS[key] = Correlator(r, model.dictionary(r))
+    return _CORRELATORS[key]
+
+
+def _validated(signal: ArrayLike, n_samples: int, fs: float,
+               given_fs: float | None) -> FloatArray:
+    if given_fs is not None and not np.isclose(given_fs, fs, rtol=1e-9, atol=0.0):
+        raise SignalError(f"signal: sampled at {given_fs:g} Hz but the pipeline expects "
+                          f"{fs:g} Hz (set signal.sampling_rate = {given_fs:g})")
+    z = np.asarray(signal)
+    if z.dtype.kind not in "biuf":
+        raise SignalError(f"signal: expected real numbers, got dtype {z.dtype}")
+    if z.ndim != 1:
+        raise SignalError(f"signal: expected a 1-D record, got shape {z.shape}")
+    if z.size == 0:
+        raise SignalError("signal: empty record")
+    z = z.astype(np.float64, copy=False)
+    bad = np.flatnonzero(~np.isfinite(z))
+    if bad.size:
+        raise SignalError(f"signal: NaN or inf at sample {int(bad[0])}")
+    if z.size < n_samples:
+        raise SignalError(f"signal: too short, {z.size} samples but one record is {n_samples} "
+                          f"(record_duration × {fs:g} Hz; wrong sampling rate?)")
+    z = z[:n_samples]
+    if z.min() == z.max():
+        raise SignalError(f"signal: constant record (every sample = {z[0]:g})")
+    return z
+
+
+def _check_clipping(z: FloatArray) -> None:
+    """Clipped: ≥ CLIP_COUNT samples exactly at the largest magnitude, two of them adjacent."""
+    mag = np.abs(z)
+    at_rail = mag >= mag.max() * (1.0 - 1e-9)
+    if mag.max() > 0.0 and at_rail.sum() >= CLIP_COUNT and np.any(at_rail[1:] & at_rail[:-1]):
+        raise SignalError(f"signal: clipped ({int(at_rail.sum())} samples at "
+                          f"|z| = {mag.max():g}, some consecutive)")
