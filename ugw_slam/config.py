@@ -128,6 +128,13 @@ class SimulationConfig(_Section):
                                       doc="direct-wave peak over the strongest echo peak")
     crosstalk_ringdown: float = _num(15e-6, 0.0, 1e-3, lo_open=True,
                                      doc="transducer ring-down time constant [s]")
+    tracker_position_noise: float = _num(0.002, 0.0, 1.0,
+                                         doc="simulated dataset: tracker position std [m]")
+    tracker_yaw_noise_deg: float = _num(0.5, 0.0, 90.0,
+                                        doc="simulated dataset: tracker heading std [deg]")
+    tracker_dropout_rate: float = _num(0.0, 0.0, 1.0,
+                                       doc="simulated dataset: share of rows without a "
+                                           "tracker pose (NaN)")
 
 
 @dataclass(frozen=True)
@@ -149,10 +156,12 @@ class MappingConfig(_Section):
     r_step: float = _num(0.005, 0.0005, 0.05, doc="beamforming map r step [m]")
     doa_outside: float = _num(0.8, 0.5, 1.0, hi_open=True,
                               doc="ch. 4 DOA model: outside probability far beyond the edge")
-    doa_reach: float = _num(0.5, 0.0, 10.0,
+    doa_reach: float = _num(0.3, 0.0, 10.0,
                             doc="ch. 4 DOA model: reach beyond the echo circle [m]")
     doa_refresh: int = _num(1, 1, 1000,
                             doc="ch. 4 grid: recompute the edge estimate every N updates")
+    inplate_gate_margin: float = _num(0.0, 0.0, 10.0,
+                                      doc="ch. 4 disk votes only this far outside M̂ [m]")
 
 
 @dataclass(frozen=True)
@@ -178,6 +187,8 @@ class ExplorerConfig(_Section):
                                            "[m]; None: sensing blind range + 1.5 cm")
     echo_gate: float = _num(0.03, 0.0, 10.0,
                             doc="drop a first echo this far above the bound of earlier ones [m]")
+    echo_tolerance: float = _num(0.02, 0.0, 1.0,
+                                 doc="echo overestimate allowed for in the clearance bound [m]")
     outside_threshold: float = _num(0.8, 0.5, 1.0,
                                     doc="grid value above which a cell is known outside")
     bootstrap_measurements: int = _num(3, 1, 100,

@@ -76,3 +76,26 @@ class GridSpec:
         p = as_points(points)
         x0, x1, y0, y1 = self.extent
         return (p[:, 0] >= x0) & (p[:, 0] < x1) & (p[:, 1] >= y0) & (p[:, 1] < y1)
+
+    def window(self, center: ArrayLike, radius: float
+               ) -> tuple[slice, slice, NDArray[np.float64], NDArray[np.float64]]:
+        """Bounding box of the disk (center, radius) clipped to the grid: row and column
+        slices and the cell-centre offsets dx (1, w) and dy (h, 1) from the centre."""
+        c = as_points(center, "disk centre")[0]
+        ny, nx = self.shape
+        j0 = int(np.clip(np.floor((c[0] - radius - self.origin[0]) / self.cell), 0, nx))
+        j1 = int(np.clip(np.ceil((c[0] + radius - self.origin[0]) / self.cell), 0, nx))
+        i0 = int(np.clip(np.floor((c[1] - radius - self.origin[1]) / self.cell), 0, ny))
+        i1 = int(np.clip(np.ceil((c[1] + radius - self.origin[1]) / self.cell), 0, ny))
+        dx = self.origin[0] + (np.arange(j0, j1) + 0.5) * self.cell - c[0]
+        dy = self.origin[1] + (np.arange(i0, i1) + 0.5) * self.cell - c[1]
+        return slice(i0, i1), slice(j0, j1), dx[None, :], dy[:, None]
+
+    def sub(self, rows: slice, cols: slice) -> GridSpec:
+        """The layout of the block grid[rows, cols] (unit-step slices within the grid)."""
+        i0, i1, _ = rows.indices(self.shape[0])
+        j0, j1, _ = cols.indices(self.shape[1])
+        if i1 <= i0 or j1 <= j0:
+            raise GeometryError(f"empty sub-grid rows {i0}:{i1}, cols {j0}:{j1}")
+        return GridSpec((self.origin[0] + j0 * self.cell, self.origin[1] + i0 * self.cell),
+                        self.cell, (i1 - i0, j1 - j0))

@@ -1,0 +1,99 @@
+"""Rectangle-estimate accuracy on two lawn-mower paths with simulated echoes.
+
+Signals come from the sensing issue's PulseEchoSimulator (second-order echoes, S0, noise,
+crosstalk as configured) and go through SensingPipeline; the PlateMapper (occupancy grid
+and mask F by default) estimates the plate. Sensor positions stay ≥ 20 cm from the edges.
+Prints one JSON line per plate:
+{"plate": "WxH:angle:x0,y0", "max_corner_error_m": …, "angle_error_deg": …}.
+
+    python scripts/mapping_accuracy.py --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ugw_slam.config import Config
+from ugw_slam.geometry import Plate, parse_plate_spec, plate_to_world
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.mapping.rectangle import rectangle_errors
+
+PLATES = ("1.5x2.0:0:0,0", "1.2x0.8:12:0.35,-0.2")
+
+
+def lawnmower(width: float, height: float, margin: float = 0.2, step: float = 0.1,
+              lane: float = 0.2) -> np.ndarray:
+    """Boustrophedon path in the plate frame, `margin` from every edge, points `step` apart."""
+    xs = np.arange(margin, width - margin + 1e-9, step)
+    ys = np.arange(margin, height - margin + 1e-9, lane)
+    return np.array([[x, y] for i, y in enumerate(ys) for x in (xs if i % 2 == 0 else xs[::-1])])
+
+
+def run_plate(spec_str: str, cfg: Config, seed: int, grid: str = "occupancy",
+              step: float = 0.1, lane: float = 0.2, figure: Path | None = None) -> dict:
+    """Run the lawn-mower path on one plate and return the JSON record (and, with
+    `figure`, save the beamforming map and grid figure there as PNG)."""
+    from ugw_slam.sensing import SensingPipeline
+    from ugw_slam.simulator import PulseEchoSimulator
+
+    w, h, angle, x0, y0 = parse_plate_spec(spec_str)
+    plate = Plate.rectangle(w, h, np.deg2rad(angle), (x0, y0))
+    path = plate_to_world(lawnmower(w, h, step=step, lane=lane), np.deg2rad(angle), (x0, y0))
+    sim = PulseEchoSimulator.from_config(cfg, plate)
+    pipe = SensingPipeline.from_config(cfg)
+    spec = GridSpec.around(path[0], cfg.mapping.grid_margin, cfg.mapping.cell_size)
+    mapper = PlateMapper(cfg, spec, grid)
+    rng = np.random.default_rng(seed)
+    for p in path:
+        mapper.update(p, pipe.process(sim.measure(p, rng)))
+    est = mapper.estimate()
+    assert est is not None
+    err, ang = rectangle_errors(est, plate)
+    if figure is not None:
+        save_figure(figure, mapper, plate, path)
+    return {"plate": spec_str, "max_corner_error_m": round(err, 5),
+            "angle_error_deg": round(ang, 4), "grid": grid, "measurements": len(path)}
+
+
+def save_figure(out: Path, mapper: PlateMapper, plate: Plate, path: np.ndarray) -> None:
+    """Fig. 3.3b/3.5-style map with the chosen lines beside a Fig. 3.7-style grid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ugw_slam.plotting.mapping import plot_beamforming_map, plot_grid
+
+    est = mapper.estimate()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5.5))
+    lo = float(min(est.r.min(), 0.0)) - 0.5
+    plot_beamforming_map(a, mapper.beamforming, mapper.filtered_map(), est,
+                         r_limits=(lo, float(est.r.max()) + 0.5))
+    plot_grid(b, mapper.probability, mapper.spec, plate_true=plate, estimate=est, path=path,
+              echo=mapper.observations[-1].first_echo, title=f"{mapper.grid_kind} grid")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--grid", choices=("occupancy", "inplate"), default="occupancy")
+    ap.add_argument("--figures", type=Path, default=None, metavar="DIR",
+                    help="also write one PNG per plate into DIR")
+    args = ap.parse_args()
+    cfg = Config()
+    for k, spec in enumerate(PLATES):
+        fig = None if args.figures is None else args.figures / f"mapping_{k}_{args.grid}.png"
+        print(json.dumps(run_plate(spec, cfg, args.seed, args.grid, figure=fig)), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+"""PlateMapper: the beamforming map, one grid (ch. 3 occupancy or ch. 4 in-plate points)
+and the radius grid behind a single `update()`, and the filtered rectangle estimate.
+
+Per measurement (sensor p, observation with envelope e and first echo d*):
+  - beamforming map L += e(r − p·n(θ)) (eq. 3.4);
+  - the grid: occupancy ISM (eqs. 3.7-3.9) or in-plate disk + DOA models (ch. 4, using the
+    previous estimate M̂_{t−1} for the direction of arrival);
+  - radius grid (section 3.1.6).
+No grid update when the observation reports no echo (first_echo None).
+
+estimate(): the maximiser of eq. 3.5 over L̂, where every sensor position must lie inside,
+and L̂ = F·L with F the support-function mask of the occupancy grid's free cells (eq. 3.11),
+or L̂ = Q̂·L with the soft mask of the in-plate grid (eqs. 4.3-4.5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.config import Config
+from ugw_slam.errors import GeometryError, SignalError
+from ugw_slam.geometry import as_points
+from ugw_slam.mapping.beamforming import BeamformingMap
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.inplate import InPlateGrid
+from ugw_slam.mapping.masks import Q_LEVELS, filtered_map, q_steps, region_support, soft_mask_q
+from ugw_slam.mapping.occupancy import OccupancyGrid
+from ugw_slam.mapping.radius import RadiusGrid
+from ugw_slam.mapping.rectangle import RectangleEstimate, estimate_rectangle
+from ugw_slam.observation import EchoObservation
+
+FloatArray = NDArray[np.float64]
+GRID_KINDS = ("occupancy", "inplate")
+
+
+class PlateMapper:
+    """All mapping state of one run; see the module docstring."""
+
+    def __init__(self, config: Config, spec: GridSpec, grid: str = "occupancy") -> None:
+        if grid not in GRID_KINDS:
+            raise GeometryError(f"grid kind {grid!r}: expected one of {', '.join(GRID_KINDS)}")
+        m = config.mapping
+        self.config = config
+        self.spec = spec
+        self.grid_kind = grid
+        self.beamforming = BeamformingMap.for_grid(
+            spec, theta_step=np.deg2rad(m.theta_step_deg), r_step=m.r_step,
+            max_range=config.sensing.r_max)
+        self.grid: OccupancyGrid | InPlateGrid
+        if grid == "occupancy":
+            self.grid = OccupancyGrid(spec, beta=m.beta, sigma=m.sigma,
+                                      clamp=m.logodds_clamp, delta=m.delta)
+        else:
+            self.grid = InPlateGrid(spec, beta=m.beta, sigma=m.sigma, clamp=m.logodds_clamp,
+                                    threshold=m.inplate_threshold,
+                                    doa_outside=m.doa_outside, doa_reach=m.doa_reach,
+                                    gate_margin=m.inplate_gate_margin)
+        self.radius_grid = RadiusGrid(spec)
+        self.positions: list[FloatArray] = []
+        self.observations: list[EchoObservation] = []
+        self._sensor_support = np.full(self.beamforming.n_theta, -np.inf)
+        self._estimate: RectangleEstimate | None = None
+        self._estimate_count = -1
+        self._probability: FloatArray | None = None
+        self._in_plate: NDArray[np.bool_] | None = None
+
+    # -- contract attributes ------------------------------------------------------------
+    @property
+    def count(self) -> int:
+        return len(self.positions)
+
+    @property
+    def probability(self) -> FloatArray:
+        """(ny, nx) grid value: 0 in-plate, 0.5 unknown, 1 outside."""
+        if self._probability is None:
+            self._probability = self.grid.probability
+        return self._probability
+
+    @property
+    def in_plate(self) -> NDArray[np.bool_]:
+        """(ny, nx) cells labelled in-plate (below δ, or below 0.3 for the ch. 4 grid).
+        Cached until the next update, like `probability`: treat both as read-only."""
+        if self._in_plate is None:
+            self._in_plate = self.grid.in_plate
+        return self._in_plate
+
+    @property
+    def radius(self) -> FloatArray:
+        """(ny, nx) smallest first echo that covered each cell, +inf where none."""
+        return self.radius_grid.values
+
+    # -- input checks -------------------------------------------------------------------
+    def _checked_position(self, sensor_xy: ArrayLike) -> FloatArray:
+        if np.shape(sensor_xy) != (2,):
+            raise GeometryError(f"sensor_xy: expected shape (2,), got {np.shape(sensor_xy)}")
+        p = as_points(sensor_xy, "sensor_xy")
+        self.spec.index(p)  # GeometryError when the sensor is off the grid
+        return p[0]
+
+    @staticmethod
+    def _checked_observation(obs: EchoObservation) -> float | None:
+        for name in ("r_grid", "envelope", "first_echo"):
+            if not hasattr(obs, name):
+                raise SignalError(f"observation: expected an EchoObservation, "
+                                  f"got {type(obs).__name__} without .{name}")
+        r, e = np.asarray(obs.r_grid), np.asarray(obs.envelope)
+        if r.ndim != 1 or e.shape != r.shape or r.size < 2:
+            raise SignalError(f"observation: envelope shape {e.shape} does not match "
+                              f"r_grid shape {r.shape} (need matching 1-D, ≥ 2 samples)")
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(e))):
+            raise SignalError("observation: r_grid or envelope contains NaN or inf")
+        if np.any(np.diff(r) <= 0):
+            raise SignalError("observation: r_grid must be strictly increasing")
+        if obs.first_echo is None:
+            return None
+        d = float(obs.first_echo)
+        if not (np.isfinite(d) and d >= 0.0):
+            raise SignalError(f"observation.first_echo must be None or a finite distance ≥ 0 m,"
+                              f" got {obs.first_echo}")
+        return d
+
+    # -- update ---------------------------------------------------------------------------
+    def update(self, sensor_xy: ArrayLike, obs: EchoObservation) -> None:
+        """Integrate one measurement into the beamforming map, the grid and the radius grid."""
+        p = self._checked_position(sensor_xy)
+        d_star = self._checked_observation(obs)
+        edges = None
+        if d_star is not None and isinstance(self.grid, InPlateGrid):
+            prev = self._doa_estimate()
+            edges = None if prev is None else (prev.r, prev.theta)
+        self.beamforming.add(p, obs.r_grid, obs.envelope)
+        if d_star is not None:
+            if isinstance(self.grid, InPlateGrid):
+                self.grid.update(p, d_star, edges)
+            else:
+                self.grid.update(p, d_star)
+            self.radius_grid.update(p, d_star)
+        np.maximum(self._sensor_support, self.beamforming.normals @ p,
+                   out=self._sensor_support)
+        self.positions.append(p)
+        self.observations.append(obs)
+        self._probability = self._in_plate = None
+
+    def _doa_estimate(self) -> RectangleEstimate | None:
+        """M̂_{t−1} for the DOA model, recomputed every `mapping.doa_refresh` updates."""
+        if self.count == 0:
+            return None
+        if self.count - self._estimate_count >= self.config.mapping.doa_refresh:
+            return self.estimate()
+        return self._estimate
+
+    def rebuild(self, sensor_xy: ArrayLike, observations: Sequence[EchoObservation]) -> None:
+        """Recompute everything from stored measurements at revised positions (N, 2)."""
+        p = as_points(sensor_xy, "sensor_xy")
+        if len(p) != len(observations):
+            raise GeometryError(f"rebuild: {len(p)} positions but {len(observations)} "
+                                "observations")
+        for k, obs in enumerate(observations):  # validate all before touching the state
+            try:
+                self._checked_position(p[k])
+                self._checked_observation(obs)
+            except (GeometryError, SignalError) as exc:
+                raise type(exc)(f"rebuild, measurement {k}: {exc}") from None
+        self.beamforming.reset()
+        self.grid.reset()
+        self.radius_grid.reset()
+        self.positions, self.observations = [], []
+        self._sensor_support[:] = -np.inf
+        self._estimate, self._estimate_count = None, -1
+        self._probability = self._in_plate = None
+        for pk, obs in zip(p, observations, strict=True):
+            self.update(pk, obs)
+
+    # -- estimate -------------------------------------------------------------------------
+    def mask(self) -> tuple[FloatArray, NDArray[np.intp] | None]:
+        """(lower bound on r per θ row, soft-mask steps or None) defining L̂: F of eq. 3.11
+        for the occupancy grid, Q̂ of eqs. 4.3-4.5 for the in-plate grid. Only the block of
+        cells ever updated is scanned (the rest is unknown, 0.5)."""
+        lower = self._sensor_support.copy()
+        block = self.grid.touched
+        if block is None:
+            steps = np.zeros((len(Q_LEVELS), self.beamforming.n_theta), np.intp)
+            return lower, None if isinstance(self.grid, OccupancyGrid) else steps
+        sub = self.spec.sub(*block)
+        normals = self.beamforming.normals
+        if isinstance(self.grid, OccupancyGrid):
+            free = region_support(self.grid.below(self.grid.delta, block), sub, normals)
+            return np.maximum(lower, free), None
+        regions = [self.grid.below(t, block) for t in Q_LEVELS]
+        return lower, q_steps(regions, sub, self.beamforming)
+
+    def filtered_map(self) -> NDArray[np.float32]:
+        """L̂(r, θ) used by the rectangle estimate (for figures)."""
+        lower, steps = self.mask()
+        weight = None if steps is None else soft_mask_q(steps, self.beamforming)
+        return filtered_map(self.beamforming, lower, weight)
+
+    def estimate(self) -> RectangleEstimate | None:
+        """Filtered rectangle estimate M̂ (eq. 3.5); None before the first measurement."""
+        if self._estimate_count != self.count:
+            lower, weight = self.mask() if self.count else (None, None)
+            self._estimate = estimate_rectangle(self.beamforming, lower, weight)
+            self._estimate_count = self.count
+        return self._estimate

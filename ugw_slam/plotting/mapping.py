@@ -1,0 +1,94 @@
+"""Figures of the mapping layer: the beamforming map with the chosen lines (like Figs. 3.3b
+and 3.5) and a grid with the estimated and true plate, the path and the echo circle (like
+Fig. 3.7). Every function draws on the matplotlib `ax` it is given; none is imported by
+the algorithms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.patches import Circle, Polygon
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.geometry import Plate
+from ugw_slam.mapping.beamforming import BeamformingMap
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.rectangle import RectangleEstimate
+
+
+def plot_beamforming_map(ax: Axes, bmap: BeamformingMap,
+                         values: NDArray[np.floating] | None = None,
+                         estimate: RectangleEstimate | None = None,
+                         r_limits: tuple[float, float] | None = None) -> None:
+    """L(r, θ) (or a filtered L̂ passed as `values`) against θ [deg] and world-frame r [m],
+    with the four chosen lines of the estimate as red squares (Fig. 3.3b)."""
+    v = np.asarray(bmap.values if values is None else values, dtype=float)
+    # world-frame r of each row differs by c·n(θ): resample every row on a common r axis
+    r_world = bmap.line_r()
+    lo, hi = r_limits or (float(r_world.min()), float(r_world.max()))
+    axis = np.arange(lo, hi, bmap.r_step)
+    img = np.stack([np.interp(axis, r_world[k], v[k], left=np.nan, right=np.nan)
+                    for k in range(bmap.n_theta)], axis=1)
+    ax.imshow(img, origin="lower", aspect="auto", cmap="viridis",
+              extent=(0.0, 360.0, lo, hi), interpolation="nearest")
+    if estimate is not None:
+        th = np.rad2deg(np.mod(estimate.theta, 2 * np.pi))
+        ax.plot(th, estimate.r, "s", mfc="none", mec="red", ms=10, mew=2, label="M̂ lines")
+        ax.legend(loc="upper right")
+    ax.set_xlabel("θ [deg]")
+    ax.set_ylabel("r [m]")
+    ax.set_title("beamforming map L(r, θ)")
+
+
+def _plate_patch(plate: Plate, color: str, label: str) -> Polygon:
+    return Polygon(plate.corners, closed=True, fill=False, ec=color, lw=2, label=label)
+
+
+def plot_grid(ax: Axes, values: NDArray[np.floating], spec: GridSpec, *,
+              plate_true: Plate | None = None, estimate: RectangleEstimate | None = None,
+              path: ArrayLike | None = None, echo: float | None = None,
+              frontiers: ArrayLike | None = None, valid: ArrayLike | None = None,
+              title: str = "grid") -> None:
+    """Grid values (0 in-plate, 0.5 unknown, 1 outside) with the true plate (black), the
+    estimate (red), the sensor path (blue, dashed), the current sensor and its echo circle
+    (green), and optionally frontier points, valid in red and invalid in black (Fig. 3.7)."""
+    ax.imshow(np.asarray(values), origin="lower", extent=spec.extent, cmap="gray_r",
+              vmin=0.0, vmax=1.0, interpolation="nearest")
+    if plate_true is not None:
+        ax.add_patch(_plate_patch(plate_true, "black", "true plate"))
+    if estimate is not None:
+        ax.add_patch(_plate_patch(estimate.plate, "red", "estimate"))
+    if path is not None:
+        pts = np.asarray(path, dtype=float).reshape(-1, 2)
+        ax.plot(pts[:, 0], pts[:, 1], "--", color="tab:blue", lw=1, label="path")
+        ax.plot(pts[-1, 0], pts[-1, 1], "o", color="tab:blue", ms=6, label="sensor")
+        if echo is not None:
+            ax.add_patch(Circle(pts[-1], echo, fill=False, ec="tab:green", lw=1.5,
+                                label="first echo"))
+    if frontiers is not None:
+        f = np.asarray(frontiers, dtype=float).reshape(-1, 2)
+        ok = np.ones(len(f), bool) if valid is None else np.asarray(valid, bool)
+        ax.plot(f[ok, 0], f[ok, 1], ".", color="red", ms=4, label="valid frontier")
+        ax.plot(f[~ok, 0], f[~ok, 1], ".", color="black", ms=4, label="invalid frontier")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize="small")
+
+
+def plot_radius_grid(ax: Axes, radius: NDArray[np.floating], spec: GridSpec,
+                     rho: float | None = None) -> None:
+    """Radius grid R (Fig. 3.7b); uncovered cells blank, the ρ level as a contour."""
+    r = np.where(np.isfinite(radius), radius, np.nan)
+    im = ax.imshow(r, origin="lower", extent=spec.extent, cmap="magma",
+                   interpolation="nearest")
+    ax.figure.colorbar(im, ax=ax, label="R [m]")
+    if rho is not None and np.isfinite(radius).any():
+        x, y = spec.centers()
+        ax.contour(x, y, np.nan_to_num(r, nan=np.inf), levels=[rho], colors="cyan")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("radius grid")
