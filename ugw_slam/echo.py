@@ -47,19 +47,22 @@ class Correlator:
         self.atoms = np.ascontiguousarray(atoms, dtype=np.float32)
         self.gram = atoms @ atoms.T
 
-    def correlation(self, signal: FloatArray) -> FloatArray:
-        """z'(r) of eq. 3.1 for a signal of `n_samples` (zero signal → zeros).
+    def correlation(self, signals: FloatArray) -> FloatArray:
+        """z'(r) of eq. 3.1 for one record (n_samples,) or a stack (M, n_samples).
 
-        Eq. 3.1 is scale-invariant; the signal is scaled to unit peak first so that neither
-        float32 nor ⟨z, z⟩ can overflow or underflow.
+        Eq. 3.1 is scale-invariant; each record is scaled to unit peak first so that neither
+        float32 nor ⟨z, z⟩ can overflow or underflow. A zero record gives zeros.
         """
-        peak = float(np.abs(signal).max())
-        if peak == 0.0:
-            return np.zeros(len(self.r_grid))
-        z = signal / peak
-        return (self.atoms @ z.astype(np.float32)).astype(np.float64) / float(np.sqrt(z @ z))
+        z = np.atleast_2d(np.asarray(signals, dtype=float))
+        peak = np.abs(z).max(axis=1, keepdims=True)
+        z = z / np.where(peak > 0.0, peak, 1.0)
+        norm = np.sqrt(np.einsum("ij,ij->i", z, z))[:, None]
+        corr = (z.astype(np.float32) @ self.atoms.T).astype(np.float64)
+        corr /= np.where(norm > 0.0, norm, 1.0)
+        return corr[0] if np.ndim(signals) == 1 else corr
 
 
 def envelope(correlation: FloatArray) -> FloatArray:
-    """z(r) = |z'(r) + j·H(z')(r)| (eq. 3.2), capped at 1 like the coefficient it bounds."""
-    return np.minimum(np.abs(hilbert(correlation)), 1.0)
+    """z(r) = |z'(r) + j·H(z')(r)| (eq. 3.2) along the last axis, capped at 1 like the
+    coefficient it bounds."""
+    return np.minimum(np.abs(hilbert(correlation, axis=-1)), 1.0)

@@ -18,6 +18,7 @@ record is cut to one record. A record that is zero after the window is a documen
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -105,12 +106,31 @@ class SensingPipeline:
 
     def process(self, signal: ArrayLike, sampling_rate: float | None = None) -> EchoObservation:
         """z(t) → EchoObservation with z'(r) (eq. 3.1), z(r) (eq. 3.2) and d* or None."""
-        z = self.prepare(signal, sampling_rate)
+        return self.process_batch([self.prepare(signal, sampling_rate)], prepared=True)[0]
+
+    def process_batch(self, signals: ArrayLike, sampling_rate: float | None = None, *,
+                      rows: Sequence[int] | None = None,
+                      prepared: bool = False) -> list[EchoObservation]:
+        """`process` for a stack of records (M, n): eq. 3.1 for all records is one matrix
+        product and eq. 3.2 one Hilbert transform along r; the detector runs per record.
+        A bad record raises SignalError naming its row (`rows[k]`, default k)."""
+        if prepared:
+            z = np.asarray(signals, dtype=float)
+        else:
+            records = []
+            for k, signal in enumerate(signals):
+                try:
+                    records.append(self.prepare(signal, sampling_rate))
+                except SignalError as exc:
+                    row = k if rows is None else rows[k]
+                    raise SignalError(f"measurement {row}: {exc}") from None
+            z = np.stack(records)
         corr = self.correlator.correlation(z)
         env = envelope(corr)
         floor = self.noise_floor
-        first = None if env.max() < floor else self.detector.detect(corr, env, floor)
-        return EchoObservation(self.r_grid, corr, env, first)
+        return [EchoObservation(self.r_grid, c, e,
+                                None if e.max() < floor else self.detector.detect(c, e, floor))
+                for c, e in zip(corr, env, strict=True)]
 
 
 def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDetector:

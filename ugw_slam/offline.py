@@ -1,0 +1,281 @@
+"""Offline processing of a recorded format-v1 dataset: sensing → pose backend → plate mapper.
+
+Every measurement z(t) goes through the `SensingPipeline` (eq. 3.1 correlation, eq. 3.2
+envelope, Algorithm 3 / matching-pursuit first echo d*) at the dataset's own sampling rate,
+with the propagation model built from the dataset's attributes (sampling_rate,
+center_frequency, cycles, plate_thickness, and the bulk velocities or the named material),
+which override the configuration. The record length of the configuration becomes the
+dataset's n_samples / sampling_rate. The records are sensed in blocks
+(`SensingPipeline.process_batch`: one matrix product for eq. 3.1 and one Hilbert transform
+for eq. 3.2 over the whole block).
+
+Poses (x, y, yaw of the robot's rotation centre, in the dataset's plate frame):
+
+- ``ground-truth`` (the thesis mode): the tracker poses /measurements/pose as given
+  (vectorised; no backend object is needed); rows without a tracker pose (NaN) are skipped
+  and counted in `ProcessResult.n_skipped`;
+- ``dead-reckoning`` / ``ekf`` / ``factor-graph``: the odometry increments
+  u_i = (o_{i−1})⁻¹ ∘ o_i of /measurements/odometry (rows without odometry are skipped; the
+  increment across a gap is exact), the first echo of each measurement, and the tracker
+  poses as priors where present (`tracker_priors`). The start pose is the first tracker
+  pose, or the first odometry pose when the run has none (odometry frame = plate frame).
+  The backend's plate landmark is seeded with the beamforming rectangle once it is stable
+  (`PlateStability`), as in the live loop.
+
+Sensor positions are pose ∘ sensor_offset. The grids of `PlateMapper` are sized to cover the
+sensor path plus a margin of the largest first echo + `GRID_MARGIN` (at least
+`GRID_MARGIN`, at most sensing.r_max): the edges the data can locate lie within echo range
+of the path. With a SLAM backend the maps are rebuilt at the final smoothed poses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ugw_slam.backends import BACKENDS, make_backend
+from ugw_slam.backends.base import PlateStability
+from ugw_slam.backends.echo_model import between, compose
+from ugw_slam.backends.trajectory import max_corner_error
+from ugw_slam.config import Config, MaterialConfig
+from ugw_slam.dataset import Dataset, read_dataset
+from ugw_slam.errors import ConfigError, DatasetError
+from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import GRID_KINDS, PlateMapper
+from ugw_slam.mapping.rectangle import RectangleEstimate
+from ugw_slam.observation import EchoObservation
+from ugw_slam.physics.material import STEEL
+from ugw_slam.sensing import SensingPipeline
+
+FloatArray = NDArray[np.float64]
+
+#: Grid margin beyond the largest first echo around the sensor path [m].
+GRID_MARGIN = 0.5
+#: Materials a dataset may name without giving its bulk velocities.
+NAMED_MATERIALS = {"steel": STEEL}
+#: Records sensed per vectorised block (bounds the memory of one batch).
+SENSE_BLOCK = 256
+
+
+@dataclass
+class ProcessResult:
+    """Outcome of `process_dataset`; arrays have one row per processed measurement."""
+
+    backend: str
+    grid: str
+    config: Config                      # the configuration with the dataset's attributes
+    estimate: RectangleEstimate | None  # mapper's rectangle M̂ (eq. 3.5), plate frame
+    n_measurements: int                 # rows in the dataset
+    n_skipped: int                      # rows without a pose (ground truth) or odometry
+    n_echoes_detected: int
+    rows: NDArray[np.intp]              # dataset row of each processed measurement
+    times: FloatArray                   # (N,) [s]
+    trajectory: FloatArray              # (N, 3) robot poses used (plate frame)
+    sensor_xy: FloatArray               # (N, 2) sensor positions pose ∘ offset
+    echoes: list[float | None]          # first echo d* [m] per processed measurement
+    observations: list[EchoObservation]
+    mapper: PlateMapper
+    plate_true: Plate | None = None     # /ground_truth corners, when the file has them
+    plate_landmark: Plate | None = None  # SLAM backends: the backend's own plate estimate
+
+    @property
+    def plate_estimate(self) -> Plate | None:
+        return None if self.estimate is None else self.estimate.plate
+
+    @property
+    def n_processed(self) -> int:
+        return len(self.rows)
+
+    @property
+    def corner_error(self) -> float | None:
+        """Largest matched corner distance to the ground truth [m], when both exist."""
+        if self.plate_true is None or self.plate_estimate is None:
+            return None
+        return max_corner_error(self.plate_estimate, self.plate_true)
+
+    def to_json(self) -> dict[str, Any]:
+        """The result.json fields of `ugw process` (DESIGN.md) and a few more."""
+        est = self.plate_estimate
+        return {
+            "backend": self.backend, "grid": self.grid,
+            "plate_estimate": {"corners": None if est is None else est.corners.tolist()},
+            "plate_true": {"corners": None if self.plate_true is None
+                           else self.plate_true.corners.tolist()},
+            "corner_error_m": self.corner_error,
+            "plate_landmark": (None if self.plate_landmark is None
+                               else self.plate_landmark.to_json()),
+            "n_measurements": self.n_measurements, "n_processed": self.n_processed,
+            "n_skipped": self.n_skipped, "n_echoes_detected": self.n_echoes_detected,
+            "trajectory": {"frame": "plate (dataset)", "rows": self.rows.tolist(),
+                           "time": self.times.tolist(), "pose": self.trajectory.tolist(),
+                           "sensor_xy": self.sensor_xy.tolist()},
+            "echo_m": self.echoes,
+            "grid_spec": {"origin": list(self.mapper.spec.origin),
+                          "cell": self.mapper.spec.cell, "shape": list(self.mapper.spec.shape)},
+        }
+
+
+def _material(dataset: Dataset, current: MaterialConfig) -> MaterialConfig:
+    """[material] for the dataset: its bulk velocities, else its named material."""
+    meta, where = dataset.meta, str(dataset.path)
+    c_l, c_t = meta.longitudinal_velocity, meta.transverse_velocity
+    if (c_l is None) != (c_t is None):
+        raise DatasetError(f"{where}: attributes 'longitudinal_velocity' and "
+                           "'transverse_velocity' must be given together")
+    if c_l is not None:
+        return dataclasses.replace(current, name=meta.material, longitudinal_velocity=c_l,
+                                   transverse_velocity=c_t)
+    if meta.material.lower() == current.name.lower():
+        return current
+    named = NAMED_MATERIALS.get(meta.material.lower())
+    if named is None:
+        raise DatasetError(f"{where}: attribute 'material' = {meta.material!r} is unknown "
+                           f"(known: {', '.join(NAMED_MATERIALS)}); give the file "
+                           "longitudinal_velocity/transverse_velocity attributes or a config "
+                           f"with [material] name = {meta.material!r}")
+    return MaterialConfig(name=meta.material, youngs_modulus=named.youngs_modulus,
+                          poisson_ratio=named.poisson_ratio, density=named.density)
+
+
+def dataset_config(dataset: Dataset, config: Config) -> Config:
+    """`config` with the signal, plate thickness, material and sensor offset of the dataset."""
+    meta = dataset.meta
+    try:
+        return config.replace(**{
+            "material": _material(dataset, config.material),
+            "signal.sampling_rate": meta.sampling_rate,
+            "signal.center_frequency": meta.center_frequency,
+            "signal.cycles": meta.cycles,
+            "signal.record_duration": dataset.n_samples / meta.sampling_rate,
+            "plate.thickness": meta.plate_thickness,
+            "robot.sensor_offset_x": meta.sensor_offset[0],
+            "robot.sensor_offset_y": meta.sensor_offset[1]})
+    except ConfigError as exc:
+        raise DatasetError(f"{dataset.path}: dataset attributes do not give a usable "
+                           f"configuration ({exc})") from None
+
+
+def grid_for_path(sensor_xy: FloatArray, echoes: list[float | None], config: Config,
+                  slack: float = 0.0) -> GridSpec:
+    """Grid covering the sensor path plus max(d*) + GRID_MARGIN (≤ r_max) and `slack`."""
+    found = [e for e in echoes if e is not None]
+    reach = min(max(found, default=0.0) + GRID_MARGIN, config.sensing.r_max)
+    lo, hi = sensor_xy.min(axis=0), sensor_xy.max(axis=0)
+    return GridSpec.covering((float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+                             config.mapping.cell_size, max(reach, GRID_MARGIN) + slack)
+
+
+def _sense(pipeline: SensingPipeline, dataset: Dataset,
+           rows: NDArray[np.intp]) -> list[EchoObservation]:
+    """Observations of the dataset rows, in blocks of SENSE_BLOCK records."""
+    fs = dataset.meta.sampling_rate
+    out: list[EchoObservation] = []
+    for k in range(0, len(rows), SENSE_BLOCK):
+        block = rows[k:k + SENSE_BLOCK]
+        out += pipeline.process_batch(dataset.signal[block], fs, rows=block.tolist())
+    return out
+
+
+def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
+                    backend: str = "ground-truth", grid: str = "occupancy", *,
+                    tracker_priors: bool = True) -> ProcessResult:
+    """Echoes, poses and plate estimate of a recorded run (see the module docstring).
+
+    `tracker_priors` (SLAM backends): give the tracker poses to the backend as priors;
+    when false only the start pose comes from the tracker.
+    """
+    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend: must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    if grid not in GRID_KINDS:
+        raise ConfigError(f"grid: must be one of {', '.join(GRID_KINDS)}; got {grid!r}")
+    if len(ds) == 0:
+        raise DatasetError(f"{ds.path}: no measurements")
+    cfg = dataset_config(ds, config if config is not None else Config())
+    pipeline = SensingPipeline.from_config(cfg)
+    offset = np.asarray(ds.meta.sensor_offset, dtype=float)
+    plate_true = None if ds.ground_truth_corners is None else Plate(ds.ground_truth_corners)
+    landmark = None
+    if backend == "ground-truth":
+        rows = np.flatnonzero(np.isfinite(ds.pose).all(axis=1))
+        if rows.size == 0:
+            raise DatasetError(f"{ds.path}: /measurements/pose has no tracker pose; use a "
+                               "backend that runs on odometry (dead-reckoning, ekf, "
+                               "factor-graph)")
+        poses = ds.pose[rows]
+        sensor_xy = sensor_position(poses, offset)
+        observations = _sense(pipeline, ds, rows)
+        echoes = [o.first_echo for o in observations]
+        mapper = PlateMapper(cfg, grid_for_path(sensor_xy, echoes, cfg), grid)
+        for p, obs in zip(sensor_xy, observations, strict=True):
+            mapper.update(p, obs)
+    else:
+        rows, poses, observations, landmark = _run_backend(ds, cfg, backend, grid, pipeline,
+                                                           tracker_priors)
+        echoes = [o.first_echo for o in observations]
+        sensor_xy = sensor_position(poses, offset)
+        mapper = PlateMapper(cfg, grid_for_path(sensor_xy, echoes, cfg), grid)
+        mapper.rebuild(sensor_xy, observations)
+    return ProcessResult(
+        backend=backend, grid=grid, config=cfg, estimate=mapper.estimate(),
+        n_measurements=len(ds), n_skipped=len(ds) - len(rows),
+        n_echoes_detected=sum(e is not None for e in echoes), rows=rows,
+        times=ds.time[rows], trajectory=poses, sensor_xy=sensor_xy, echoes=echoes,
+        observations=observations, mapper=mapper, plate_true=plate_true,
+        plate_landmark=landmark)
+
+
+def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: SensingPipeline,
+                 tracker_priors: bool
+                 ) -> tuple[NDArray[np.intp], FloatArray, list[EchoObservation], Plate | None]:
+    """Odometry-driven backend over the rows with odometry; returns the final poses."""
+    rows = np.flatnonzero(np.isfinite(ds.odometry).all(axis=1))
+    if rows.size == 0:
+        raise DatasetError(f"{ds.path}: /measurements/odometry has no finite row; backend "
+                           f"{kind!r} needs odometry (use ground-truth)")
+    odo = ds.odometry[rows]
+    tracked = np.flatnonzero(np.isfinite(ds.pose[rows]).all(axis=1))
+    start = ds.pose[rows[tracked[0]]] if tracked.size else odo[0]
+    # Start pose: the first tracker pose, carried back to the first row by odometry.
+    if tracked.size:
+        start = compose(start, between(odo[tracked[0]], odo[0]))
+    increments = np.vstack([np.zeros(3)] + [between(a, b) for a, b in zip(odo[:-1], odo[1:],
+                                                                          strict=True)])
+    observations = _sense(pipeline, ds, rows)
+    echoes = [o.first_echo for o in observations]
+    backend = make_backend(cfg, start, kind)
+    # A mapper on a grid with room for odometry drift, only to seed the plate landmark.
+    dead = _chain(start, increments)
+    path_length = float(np.sum(np.hypot(increments[:, 0], increments[:, 1])))
+    offset = np.asarray(ds.meta.sensor_offset, dtype=float)
+    seed_xy = sensor_position(dead, offset)
+    mapper = PlateMapper(cfg, grid_for_path(seed_xy, echoes, cfg,
+                                            slack=0.2 * path_length + 0.1), grid)
+    stability = PlateStability.from_config(cfg.backend)
+    for k, (i, obs) in enumerate(zip(rows, observations, strict=True)):
+        ext = ds.pose[i] if tracker_priors or k == 0 else None
+        backend.add(increments[k], obs.first_echo, ext)
+        if backend.plate() is None:
+            xy = sensor_position(backend.current_pose(), offset)
+            if mapper.spec.contains(xy[None, :])[0]:
+                mapper.update(xy, obs)
+                est = mapper.estimate()
+                if stability.update(None if est is None else est.plate) and est is not None:
+                    backend.initialize_plate(est.plate)
+    return rows, backend.poses(), observations, backend.plate()
+
+
+def _chain(start: FloatArray, increments: FloatArray) -> FloatArray:
+    """Dead-reckoned poses x_i = x_{i−1} ∘ u_i from `start`."""
+    out = np.empty((len(increments), 3))
+    pose = start
+    for k, u in enumerate(increments):
+        pose = compose(pose, u)
+        out[k] = pose
+    return out
