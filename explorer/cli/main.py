@@ -14,6 +14,19 @@ from ugw_slam.cli.common import add_common_arguments, run_command
 
 #: (name, module, one-line help). Each module follows `ugw_slam.cli.common.Subcommand`.
 SUBCOMMANDS: list[tuple[str, str, str]] = [
+    ("benchmark", "explorer.cli.benchmark",
+     "Monte-Carlo comparison of strategies (c_X tables, coverage bands, physical bound)"),
+    ("dispersion", "ugw_slam.cli.dispersion",
+     "A0/S0 phase and group velocity curves (Rayleigh–Lamb) as PNG and CSV"),
+    ("echo", "ugw_slam.cli.echo",
+     "simulate one pulse-echo record and detect its first echo (like Fig. 3.9)"),
+    ("explore", "explorer.cli.explore",
+     "autonomous frontier exploration of a simulated plate (the main job)"),
+    ("process", "ugw_slam.cli.process",
+     "offline processing of a recorded dataset: echoes, plate estimate, grids, TUM trajectory"),
+    ("simulate-dataset", "ugw_slam.cli.simulate_dataset",
+     "write a simulated format-v1 dataset (lawn-mower or exploration path) with tracker noise, "
+     "odometry drift and model mismatch"),
 ]
 
 

@@ -1,0 +1,71 @@
+"""`ugw explore`: one autonomous exploration in simulation (the project's main job).
+
+Writes result.json (DESIGN.md schema, world frame), config.toml (by run_command), Fig.-3.10
+snapshots (snapshot_stepNNNN.png), exploration.gif, and prints a short summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from explorer.cli.options import add_world_arguments, world_overrides
+from ugw_slam.config import Config
+
+NAME = "explore"
+HELP = "autonomous frontier exploration of a simulated plate (writes result.json, figures)"
+
+STRATEGY_NAMES = ("proposed", "closest", "random", "prior")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_world_arguments(parser)
+    parser.add_argument("--strategy", choices=STRATEGY_NAMES,
+                        help="goal selection (default proposed)")
+    parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+
+
+def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    out = world_overrides(args)
+    if args.strategy is not None:
+        out["explorer.strategy"] = args.strategy
+    return out
+
+
+def run(args: argparse.Namespace, config: Config, out: Path) -> int:
+    from explorer.loop import run_exploration
+    from explorer.plots import FrameRecorder, save_snapshots, write_gif
+    from ugw_slam.cli.common import write_json
+
+    recorder = FrameRecorder(config.explorer.rho)
+    states = []
+
+    def observe(state: Any) -> None:
+        if not states:
+            states.append(state)
+        recorder(state)
+
+    t0 = time.perf_counter()
+    result = run_exploration(config, progress=True, observer=observe)
+    wall = time.perf_counter() - t0
+    if states:
+        recorder.finish(states[0])
+    data = result.to_json()
+    data["wall_time_s"] = round(wall, 3)
+    write_json(out / "result.json", data)
+    snapshots = save_snapshots(recorder.frames, out)
+    if not args.no_gif:
+        write_gif(recorder.frames, out / "exploration.gif")
+    p = config.plate
+    print(f"ugw explore: {result.strategy} on a {p.width:g}×{p.height:g} m plate "
+          f"({result.grid} grid, {result.robot}, {result.backend} poses), seed {result.seed}")
+    print(f"  coverage {data['coverage']:.1%} (error {result.error_coverage[-1]:.1%}), "
+          f"distance {data['distance_m']:.2f} m, {result.steps} measurements, "
+          f"{result.replans} replans")
+    print(f"  smallest sensor-to-edge distance {result.min_edge_distance_m * 100:.1f} cm; "
+          f"stopped: {result.stopped_because}; exploration {wall:.1f} s")
+    print(f"  wrote {out / 'result.json'}, {len(snapshots)} snapshots"
+          + ("" if args.no_gif else ", exploration.gif"))
+    return 0

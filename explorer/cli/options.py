@@ -1,0 +1,68 @@
+"""Flags shared by the simulation subcommands (explore, benchmark): the simulated world.
+
+`add_world_arguments` adds --plate, --start, --grid, --robot and --backend (all optional:
+a flag left out keeps the config file's value); `world_overrides` turns the given ones into
+dotted `Config.replace` overrides. Malformed values are usage errors (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ugw_slam.errors import GeometryError
+from ugw_slam.geometry import parse_plate_spec
+
+
+def plate_spec(text: str) -> tuple[float, float, float, float, float]:
+    """argparse type of --plate: 'WxH[:angle_deg[:x0,y0]]' → (W, H, angle_deg, x0, y0)."""
+    try:
+        return parse_plate_spec(text)
+    except GeometryError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def point_spec(text: str) -> tuple[float, float]:
+    """argparse type of --start: 'X,Y' in metres."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected X,Y in metres, e.g. 0.2,0.2") from None
+    return x, y
+
+
+def add_world_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("simulated world")
+    g.add_argument("--plate", type=plate_spec, metavar="WxH[:ANGLE[:X0,Y0]]",
+                   help="plate size [m], rotation [deg] and bottom-left corner in the world "
+                        "[m] (default 1.7x1.0:0:0,0)")
+    g.add_argument("--start", type=point_spec, metavar="X,Y",
+                   help="sensor start in the plate frame, metres from the bottom-left corner "
+                        "along its edges (default 0.2,0.2)")
+    g.add_argument("--grid", choices=("occupancy", "inplate"),
+                   help="occupancy grid (ch. 3) or in-plate points grid (ch. 4)")
+    g.add_argument("--robot", choices=("particle", "unicycle"), help="simulated robot")
+    g.add_argument("--backend", choices=("ground-truth", "factor-graph", "ekf"),
+                   help="pose backend")
+
+
+def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """Dotted config overrides for the world flags that were given."""
+    out: dict[str, Any] = {}
+    if args.plate is not None:
+        w, h, angle, x0, y0 = args.plate
+        out.update({"plate.width": w, "plate.height": h, "plate.angle_deg": angle,
+                    "plate.x0": x0, "plate.y0": y0})
+    if args.start is not None:
+        out.update({"explorer.start_x": args.start[0], "explorer.start_y": args.start[1]})
+    if args.grid is not None:
+        out["explorer.grid"] = args.grid
+    if args.robot is not None:
+        out["robot.kind"] = args.robot
+    if args.backend is not None:
+        out["backend.kind"] = args.backend
+    return out

@@ -1,0 +1,97 @@
+"""The exploration loop: stopping conditions, safety, determinism, result schema."""
+
+import numpy as np
+import pytest
+
+from explorer.loop import (
+    STOP_MAX_DISTANCE,
+    STOP_NO_VALID,
+    ExplorationRun,
+    blind_range,
+    run_exploration,
+    safety_margin,
+)
+from ugw_slam.config import Config
+from ugw_slam.errors import ConfigError, UgwError
+from ugw_slam.observation import EchoObservation
+
+#: a small plate and grid so that a whole exploration takes a couple of seconds
+SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
+         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
+
+
+@pytest.fixture(scope="module")
+def full_run():
+    return run_exploration(Config().replace(**SMALL))
+
+
+def test_end_to_end_stops_when_no_valid_frontier_is_left(full_run):
+    r = full_run
+    assert r.stopped_because == STOP_NO_VALID
+    assert r.steps == len(r.coverage) == len(r.distance_m) == len(r.sensor_xy) == len(r.echo_m)
+    assert r.coverage[-1] >= 0.80                      # measured 0.856 (seed 0)
+    assert max(r.error_coverage) <= 0.01
+    assert r.min_edge_distance_m >= 0.12               # stays out of the 12 cm blind zone
+    assert 1.0 < r.distance_m[-1] < 6.0                # measured 2.13 m
+    assert np.all(np.diff(r.distance_m) >= 0)
+    # a measurement every Δ = 2 cm of travel (shorter steps only at a goal)
+    assert np.diff(r.distance_m).max() <= 0.02 + 1e-9
+    # coverage grows (never by much more than one step's new area)
+    assert r.coverage[-1] > r.coverage[0]
+    # the detected echoes follow the true nearest-edge distance along the path
+    true = r.plate_true.signed_distance(np.array(r.sensor_xy))
+    echo = np.array([np.nan if e is None else e for e in r.echo_m])
+    assert np.nanpercentile(np.abs(echo - true), 95) < 0.01
+
+
+def test_result_json_schema(full_run):
+    data = full_run.to_json()
+    for key in ("strategy", "grid", "backend", "seed", "plate_true", "plate_estimate",
+                "trace", "min_edge_distance_m", "distance_m", "coverage", "steps",
+                "stopped_because"):
+        assert key in data
+    assert set(data["trace"]) == {"distance_m", "coverage", "error_coverage", "sensor_xy",
+                                  "echo_m"}
+    assert len(data["plate_true"]["corners"]) == 4
+    est, true = np.array(data["plate_estimate"]["corners"]), np.array(
+        data["plate_true"]["corners"])
+    gaps = np.hypot(*(est[:, None, :] - true[None, :, :]).transpose(2, 0, 1)).min(axis=0)
+    assert gaps.max() < 0.05                          # every true corner found within 5 cm
+    assert data["distance_m"] == full_run.distance_m[-1]
+
+
+def test_max_distance_stops_the_run_and_is_deterministic():
+    cfg = Config().replace(**SMALL, **{"explorer.max_distance": 0.3})
+    a, b = run_exploration(cfg), run_exploration(cfg)
+    assert a.stopped_because == STOP_MAX_DISTANCE
+    assert 0.28 <= a.distance_m[-1] <= 0.3 + 1e-9
+    assert a.sensor_xy == b.sensor_xy and a.coverage == b.coverage
+
+
+def test_safety_margin_follows_the_sensing_blind_range():
+    cfg = Config()
+    # A0 group velocity ≈ 3043 m/s at 100 kHz in 6 mm steel, crosstalk window from 80 µs
+    assert blind_range(cfg) == pytest.approx(3043.2 * 80e-6 / 2, rel=1e-3)
+    assert safety_margin(cfg) == pytest.approx(blind_range(cfg) + 0.015)
+    assert safety_margin(cfg.replace(**{"explorer.safety_margin": 0.2})) == 0.2
+
+
+def test_contradicting_echo_is_gated():
+    run = ExplorationRun(Config().replace(**SMALL), None, None)
+    run.measure()                                       # true echo ≈ 0.3 m at the start
+    r = np.linspace(0.005, 2.0, 400)
+    far = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.9)
+    assert run.gate(far).first_echo is None and run.rejected == 1
+    near = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.31)
+    assert run.gate(near).first_echo == 0.31 and run.rejected == 1
+
+
+def test_bad_configurations_are_clear_errors():
+    with pytest.raises(UgwError, match="not yet available"):
+        run_exploration(Config().replace(**SMALL, **{"backend.kind": "ekf"}))
+    with pytest.raises(ConfigError, match="explorer.grid_half_extent"):
+        run_exploration(Config().replace(**{**SMALL, "mapping.grid_margin": 0.3}))
+    with pytest.raises(ConfigError, match="explorer.start"):
+        run_exploration(Config().replace(**{**SMALL, "explorer.start_x": 1.5}))
+    with pytest.raises(ConfigError, match="explorer.strategy"):
+        run_exploration(Config().replace(**SMALL, **{"explorer.strategy": "greedy"}))
