@@ -376,7 +376,7 @@ class ExplorationRun:
                 break
             bar.update(moved)
             bar.set_postfix_str(f"coverage {self.state.coverage:.1%}, "
-                                f"{self.state.step} measurements")
+                                f"{self.state.step} measurements", refresh=False)
             valid = point_is_valid(self.mapper.in_plate, self.mapper.radius, self.spec, ex.rho,
                                    goal)
             self.set_aside()
