@@ -13,7 +13,9 @@ an equal object, so a result can always be repeated from the `config.toml` besid
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import sys
 import tomllib
 import types
 import typing
@@ -65,12 +67,12 @@ class PlateConfig(_Section):
 
     section = "plate"
 
-    width: float = _num(1.7, 0.0, lo_open=True, doc="long side [m]")
-    height: float = _num(1.0, 0.0, lo_open=True, doc="short side [m]")
+    width: float = _num(1.7, 0.0, 1000.0, lo_open=True, doc="long side [m]")
+    height: float = _num(1.0, 0.0, 1000.0, lo_open=True, doc="short side [m]")
     thickness: float = _num(0.006, 0.0, 0.1, lo_open=True, doc="[m]")
     angle_deg: float = _num(0.0, -360.0, 360.0, doc="rotation of the plate frame [deg]")
-    x0: float = _num(0.0, doc="bottom-left corner in the world frame [m]")
-    y0: float = _num(0.0, doc="bottom-left corner in the world frame [m]")
+    x0: float = _num(0.0, -1e6, 1e6, doc="bottom-left corner in the world frame [m]")
+    y0: float = _num(0.0, -1e6, 1e6, doc="bottom-left corner in the world frame [m]")
 
 
 @dataclass(frozen=True)
@@ -257,6 +259,9 @@ class BackendConfig(_Section):
     relinearize_plate_theta_deg: float = _num(0.25, 0.0, 90.0, lo_open=True,
                                               doc="iSAM2 relinearisation threshold of θ0 [deg]")
     relinearize_skip: int = _num(1, 1, 1000, doc="iSAM2 relinearisation interval [updates]")
+    rebuild_tolerance: float = _num(0.01, 0.0, 10.0, lo_open=True,
+                                    doc="rebuild the maps when an estimated sensor position "
+                                        "moved by more than this [m]")
 
 
 @dataclass(frozen=True)
@@ -277,9 +282,16 @@ class Config:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if dataclasses.is_dataclass(value):
-                validate(value, f.name)
-        _check_value("seed", self.seed, int, {"lo": 0})
+            if f.name == "seed":
+                continue
+            if not isinstance(value, f.default_factory):  # type: ignore[arg-type]
+                raise ConfigError(f"{f.name}: must be a [{f.name}] section, got {_short(value)}")
+            validate(value, f.name)
+        _check_value("seed", self.seed, int, {"lo": 0, "hi": SEED_MAX})
+        s = self.sensing
+        if s.crosstalk_window_start > s.crosstalk_window_end:
+            raise ConfigError(f"sensing.crosstalk_window_start: must be <= crosstalk_window_end "
+                              f"({s.crosstalk_window_end:g} s), got {s.crosstalk_window_start:g}")
 
     # -- TOML -------------------------------------------------------------------------
     @classmethod
@@ -291,13 +303,13 @@ class Config:
         sections = {f.name: f for f in dataclasses.fields(cls)}
         for name, value in data.items():
             if name not in sections:
-                raise ConfigError(f"{source}: unknown section or key {name!r} "
+                raise ConfigError(f"{source}: unknown section or key {_short(name)} "
                                   f"(known: {', '.join(sections)})")
             if name == "seed":
                 kwargs[name] = value
                 continue
             if not isinstance(value, dict):
-                raise ConfigError(f"{source}: [{name}] must be a table, got {value!r}")
+                raise ConfigError(f"{source}: [{name}] must be a table, got {_short(value)}")
             section_cls = sections[name].default_factory  # type: ignore[misc]
             kwargs[name] = _section_from_dict(section_cls, value, source)
         try:
@@ -309,15 +321,25 @@ class Config:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Config:
+        """Load a TOML file; any problem (unreadable, not UTF-8, not TOML, unknown key, bad
+        value) raises ConfigError naming the file and the key."""
         path = Path(path)
+        if path.exists() and not path.is_file():  # a directory, or a FIFO that would block
+            raise ConfigError(f"{path}: cannot read config file (not a regular file)")
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                              f"offset {exc.start})") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+        except RecursionError:
+            raise ConfigError(f"{path}: not valid TOML (arrays or tables nested too deeply)") \
+                from None
         return cls.from_dict(data, str(path))
 
     def to_dict(self) -> dict[str, Any]:
@@ -340,10 +362,12 @@ class Config:
         """Copy with whole sections or dotted overrides, e.g. replace(**{"explorer.alpha": 0.5})."""
         kwargs: dict[str, Any] = {}
         for key, value in sections.items():
-            if "." in key:
-                sec, name = key.split(".", 1)
+            sec, _, name = key.partition(".")
+            if sec not in _SECTIONS:
+                raise ConfigError(f"unknown section or key {key!r} (known: {', '.join(_SECTIONS)})")
+            if name:
                 base = kwargs.get(sec, getattr(self, sec))
-                if not hasattr(base, name):
+                if sec == "seed" or name not in {f.name for f in dataclasses.fields(base)}:
                     raise ConfigError(f"unknown key {key!r}")
                 kwargs[sec] = dataclasses.replace(base, **{name: value})
             else:
@@ -351,12 +375,26 @@ class Config:
         return dataclasses.replace(self, **kwargs)
 
 
+#: Section and top-level key names of `Config`, and the largest seed (TOML's integer range).
+_SECTIONS = tuple(f.name for f in dataclasses.fields(Config))
+SEED_MAX = 2**63 - 1
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """repr of a value for a one-line message, cut to `limit` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _section_from_dict(cls: type, data: dict[str, Any], source: str) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in known:
-            raise ConfigError(f"{source}: {cls.section}.{key}: unknown key "
-                              f"(known: {', '.join(sorted(known))})")
+            close = difflib.get_close_matches(key, known, n=3)
+            hint = (f"did you mean {' or '.join(close)}?" if close
+                    else f"known: {', '.join(sorted(known))}")
+            name = key if key.isidentifier() and len(key) <= 40 else _short(key, 40)
+            raise ConfigError(f"{source}: {cls.section}.{name}: unknown key ({hint})")
     try:
         return cls(**data)
     except ConfigError as exc:
@@ -390,20 +428,25 @@ def _check_value(key: str, value: Any, expected: type | tuple[type, ...],
             ok = True
     if not ok:
         names = "/".join("none" if t is type(None) else t.__name__ for t in expected)
-        raise ConfigError(f"{key}: expected {names}, got {value!r} ({type(value).__name__})")
+        raise ConfigError(f"{key}: expected {names}, got {_short(value)} "
+                          f"({type(value).__name__})")
     if isinstance(value, int | float) and not isinstance(value, bool):
-        if not math.isfinite(value):
+        # Python ints are exact and unbounded: only a float can be NaN/inf, and an int given
+        # for a float field must fit a float (TOML allows integers of any size).
+        if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{key}: must be finite, got {value!r}")
+        if isinstance(value, int) and int not in expected and abs(value) > sys.float_info.max:
+            raise ConfigError(f"{key}: must be finite, got {_short(value)} (beyond float range)")
         lo, hi = meta.get("lo"), meta.get("hi")
         if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
             op = ">" if meta.get("lo_open") else ">="
-            raise ConfigError(f"{key}: must be {op} {lo:g}, got {value!r}")
+            raise ConfigError(f"{key}: must be {op} {lo:g}, got {_short(value)}")
         if hi is not None and (value > hi or (meta.get("hi_open") and value == hi)):
             op = "<" if meta.get("hi_open") else "<="
-            raise ConfigError(f"{key}: must be {op} {hi:g}, got {value!r}")
+            raise ConfigError(f"{key}: must be {op} {hi:g}, got {_short(value)}")
     choices = meta.get("choices")
     if choices is not None and value not in choices:
-        raise ConfigError(f"{key}: must be one of {', '.join(choices)}; got {value!r}")
+        raise ConfigError(f"{key}: must be one of {', '.join(choices)}; got {_short(value)}")
 
 
 def validate(section: Any, where: str) -> None:

@@ -22,6 +22,17 @@ finite time row proves its measurement complete. The reader drops a trailing NaN
 any signal/pose/odometry row beyond the last time row: the measurement in flight, no more.
 A killed recorder leaves the "open for write" flag set; `read_dataset` then opens with
 ``swmr=True`` (after checking the file is not truncated); other tools need ``h5clear -s``.
+
+Integrity: the 1.10 format checksums every metadata block, and the writer adds a Fletcher-32
+checksum to every chunk of /excitation and /measurements/*, so a flipped byte anywhere but in
+the text of a string attribute is reported as corruption instead of read as data (files
+written without the checksums still read). The reader refuses, with `DatasetError` naming the
+file and the field: a missing, empty, foreign, truncated or corrupted file; a directory; a
+wrong format name or version; missing or mistyped attributes; datasets of the wrong dtype,
+shape or row count, or declaring more data than the file holds; non-finite or decreasing
+time; non-finite signal rows; pose/odometry rows partly NaN; ground-truth corners that are
+not a convex counter-clockwise quadrilateral. An all-NaN pose or odometry row means
+"unknown" and reads as ``None``.
 """
 
 from __future__ import annotations
@@ -37,7 +48,8 @@ import h5py
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.errors import DatasetError
+from ugw_slam.errors import DatasetError, GeometryError
+from ugw_slam.geometry import Plate
 from ugw_slam.measurement import Measurement
 
 FORMAT_NAME = "ugw-dataset"
@@ -118,20 +130,36 @@ def _check_meta(meta: DatasetMeta, where: str) -> None:
             _dt.datetime.fromisoformat(meta.created)
         except ValueError:
             raise DatasetError(f"{where}: created must be ISO 8601, got {meta.created!r}") from None
-    off = np.asarray(meta.sensor_offset, dtype=float)
+    off = _floats(meta.sensor_offset, "sensor_offset", where)
     if off.shape != (2,) or not np.all(np.isfinite(off)):
         raise DatasetError(f"{where}: sensor_offset must be two finite numbers, "
                            f"got {meta.sensor_offset!r}")
 
 
+def _floats(value: Any, name: str, where: str) -> NDArray[np.float64]:
+    """`value` as a float64 array; DatasetError naming `name` if it is not real numbers."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "iuf":
+        raise DatasetError(f"{where}: {name} must be real numbers, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
 def _pose_row(value: ArrayLike | None, name: str, where: str) -> NDArray[np.float64]:
     if value is None:
         return np.full(3, np.nan)
-    row = np.asarray(value, dtype=float)
+    row = _floats(value, f"measurement {name}", where)
     if row.shape != (3,) or not np.all(np.isfinite(row)):
         raise DatasetError(f"{where}: measurement {name} must be None or 3 finite numbers "
                            f"(x, y, yaw), got shape {row.shape}")
     return row
+
+
+def _check_corners(corners: NDArray[np.float64], where: str) -> None:
+    """Ground-truth corners must form a convex counter-clockwise plate (DESIGN.md)."""
+    try:
+        Plate(corners)
+    except GeometryError as exc:
+        raise DatasetError(f"{where}: /ground_truth corners: {exc}") from None
 
 
 class DatasetWriter:
@@ -147,17 +175,20 @@ class DatasetWriter:
         self.path = Path(path)
         where = str(self.path)
         _check_meta(meta, where)
-        exc = np.asarray(excitation, dtype=np.float64)
+        exc = _floats(excitation, "excitation", where)
         if exc.ndim != 1 or exc.size == 0 or not np.all(np.isfinite(exc)):
             raise DatasetError(f"{where}: excitation must be a non-empty finite 1-D array, "
                                f"got shape {exc.shape}")
         corners = None
         if ground_truth_corners is not None:
-            corners = np.asarray(ground_truth_corners, dtype=np.float64)
+            corners = _floats(ground_truth_corners, "ground_truth corners", where)
             if corners.shape != (4, 2) or not np.all(np.isfinite(corners)):
                 raise DatasetError(f"{where}: ground_truth corners must be finite (4, 2), "
                                    f"got shape {corners.shape}")
-        if n_samples is not None and (isinstance(n_samples, bool) or n_samples < 1):
+            _check_corners(corners, where)
+        if n_samples is not None and (isinstance(n_samples, bool)
+                                      or not isinstance(n_samples, int | np.integer)
+                                      or n_samples < 1):
             raise DatasetError(f"{where}: n_samples must be a positive integer, got {n_samples!r}")
         try:  # the HDF5 1.10 format: needed for SWMR, readable by any HDF5 >= 1.10
             self._file = h5py.File(self.path, "w" if overwrite else "w-",
@@ -179,15 +210,15 @@ class DatasetWriter:
         for name in ("longitudinal_velocity", "transverse_velocity"):
             if getattr(meta, name) is not None:
                 f.attrs[name] = float(getattr(meta, name))
-        f.create_dataset("excitation", data=exc)
+        f.create_dataset("excitation", data=exc, chunks=exc.shape, fletcher32=True)
         if corners is not None:
             f.create_group("ground_truth").attrs["corners"] = corners
         g = f.create_group("measurements")
         g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,),
-                         fillvalue=np.nan)
+                         fillvalue=np.nan, fletcher32=True)
         for name in ("pose", "odometry"):
             g.create_dataset(name, shape=(0, 3), maxshape=(None, 3), dtype=np.float64,
-                             chunks=(256, 3))
+                             chunks=(256, 3), fletcher32=True)
         self._n_samples = n_samples
         self._count = 0
         self._last_time = -math.inf
@@ -199,7 +230,7 @@ class DatasetWriter:
         """Create the signal dataset, the last object of the file, then enter SWMR mode."""
         self._file["measurements"].create_dataset(
             "signal", shape=(0, n_samples), maxshape=(None, n_samples), dtype=np.float32,
-            chunks=(1, n_samples))
+            chunks=(1, n_samples), fletcher32=True)
         self._n_samples = n_samples
         self._file.swmr_mode = True
         g = self._file["measurements"]
@@ -213,11 +244,14 @@ class DatasetWriter:
         where = str(self.path)
         if not self._file:
             raise DatasetError(f"{where}: writer is closed")
+        if isinstance(m.time, bool) or not isinstance(m.time, int | float | np.number) \
+                or isinstance(m.time, complex | np.complexfloating):
+            raise DatasetError(f"{where}: measurement time must be a number, got {m.time!r}")
         t = float(m.time)
         if not math.isfinite(t) or t < self._last_time:
             raise DatasetError(f"{where}: measurement time must be finite and non-decreasing, "
                                f"got {t!r} after {self._last_time!r}")
-        z = np.asarray(m.signal)
+        z = _floats(m.signal, "measurement signal", where)
         if z.ndim != 1 or z.size == 0 or not np.all(np.isfinite(z)):
             raise DatasetError(f"{where}: measurement signal must be a finite 1-D array, "
                                f"got shape {z.shape}")
@@ -279,17 +313,33 @@ def _array(group: h5py.Group, name: str, where: str, dtype: type, ndim: int,
     field = f"{group.name.rstrip('/')}/{name}"
     if not isinstance(d, h5py.Dataset):
         raise DatasetError(f"{where}: {field} must be a dataset")
-    if d.dtype != np.dtype(dtype):
+    if d.dtype.kind != np.dtype(dtype).kind or d.dtype.itemsize != np.dtype(dtype).itemsize:
         raise DatasetError(f"{where}: {field} must be {np.dtype(dtype)}, got {d.dtype}")
     if d.ndim != ndim or (width is not None and d.shape[1] != width):
         expect = "[N]" if ndim == 1 else f"[N, {width if width is not None else 'n'}]"
         raise DatasetError(f"{where}: {field} must have shape {expect}, got {d.shape}")
-    return d[()]
+    # Uncompressed data cannot take more bytes than the file, bar the row in flight.
+    row = d.dtype.itemsize * int(np.prod(d.shape[1:], dtype=np.int64))
+    declared = row * d.shape[0]
+    size = Path(where).stat().st_size
+    if _uncompressed(d) and declared - row > size:
+        raise DatasetError(f"{where}: {field} declares shape {d.shape} ({declared} bytes) but "
+                           f"the file has {size} bytes (corrupted)")
+    return d[()].astype(dtype, copy=False)  # native byte order
+
+
+_CHECKSUM_FILTERS = (h5py.h5z.FILTER_FLETCHER32, h5py.h5z.FILTER_SHUFFLE)
+
+
+def _uncompressed(d: h5py.Dataset) -> bool:
+    """True if the dataset's filters (if any) only checksum or shuffle, never compress."""
+    plist = d.id.get_create_plist()
+    return all(plist.get_filter(k)[0] in _CHECKSUM_FILTERS for k in range(plist.get_nfilters()))
 
 
 def _read_meta(f: h5py.File, where: str) -> DatasetMeta:
     fmt = _attr(f, "format", where)
-    if fmt != FORMAT_NAME:
+    if not isinstance(fmt, str) or fmt != FORMAT_NAME:
         raise DatasetError(f"{where}: attribute 'format' must be {FORMAT_NAME!r}, got {fmt!r}")
     version = _attr(f, "version", where)
     if not isinstance(version, int | np.integer) or isinstance(version, bool | np.bool_) \
@@ -388,6 +438,7 @@ def _read(f: h5py.File, where: str) -> Dataset:
             raise DatasetError(f"{where}: /ground_truth corners must be finite float (4, 2), "
                                f"got shape {corners.shape} {corners.dtype}")
         corners = corners.astype(np.float64)
+        _check_corners(corners, where)
     return Dataset(path=Path(where), meta=meta, excitation=exc, time=time, signal=signal,
                    pose=pose, odometry=odometry, ground_truth_corners=corners)
 
@@ -415,13 +466,21 @@ def read_dataset(path: str | Path) -> Dataset:
     """Read and validate a format-v1 file; any violation raises DatasetError(file, field)."""
     path = Path(path)
     where = str(path)
-    if not path.is_file():
+    if not path.exists():
         raise DatasetError(f"{where}: no such dataset file")
+    if not path.is_file():  # a directory, or a FIFO that would block the read
+        kind = "a directory" if path.is_dir() else "not a regular file"
+        raise DatasetError(f"{where}: {kind}, not a dataset file")
     try:
         with _open(path) as f:
             return _read(f, where)
     except DatasetError:
         raise
-    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+    except PermissionError as exc:
+        raise DatasetError(f"{where}: cannot open dataset file ({exc.strerror})") from None
+    except MemoryError:
+        raise DatasetError(f"{where}: too large to load into memory") from None
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise DatasetError(f"{where}: not a readable ugw-dataset HDF5 file (corrupted, "
-                           f"truncated or still open by a writer: {exc})") from None
+                           f"truncated or still open by a writer: {' '.join(str(exc).split())})") \
+            from None

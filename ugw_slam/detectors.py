@@ -101,6 +101,12 @@ class PursuitDetector:
         if not 0.0 < relative_threshold <= 1.0:
             raise ConfigError(f"sensing.pursuit_relative_threshold: must be in (0, 1], "
                               f"got {relative_threshold!r}")
+        if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer) \
+                or iterations < 1:
+            raise ConfigError(f"sensing.pursuit_iterations: must be an integer >= 1, "
+                              f"got {iterations!r}")
+        if not merge_distance >= 0.0:
+            raise ConfigError(f"pursuit: merge_distance must be >= 0, got {merge_distance!r}")
         self.r_grid = r_grid
         self.gram = np.ascontiguousarray(gram)
         self.iterations = int(iterations)

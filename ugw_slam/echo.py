@@ -22,6 +22,9 @@ FloatArray = NDArray[np.float64]
 def crosstalk_window(n_samples: int, sampling_rate: float, start: float,
                      end: float) -> FloatArray:
     """Smooth removal of the direct wave: 0 before `start`, raised-cosine ramp, 1 after `end`."""
+    if not (sampling_rate > 0.0 and np.isfinite(sampling_rate)):
+        raise ConfigError(f"signal.sampling_rate: must be positive and finite, got "
+                          f"{sampling_rate!r}")
     if not (0.0 <= start <= end):
         raise ConfigError(f"sensing.crosstalk_window_start/end: need 0 ≤ start ≤ end, "
                           f"got {start!r}, {end!r}")
@@ -40,7 +43,13 @@ class Correlator:
         if atoms.ndim != 2 or atoms.shape[0] != len(r_grid):
             raise ConfigError(f"dictionary: expected ({len(r_grid)}, n_samples) atoms, "
                               f"got {atoms.shape}")
-        atoms = atoms / np.linalg.norm(atoms, axis=1, keepdims=True)
+        norms = np.linalg.norm(atoms, axis=1, keepdims=True)
+        bad = np.flatnonzero(~(np.isfinite(norms[:, 0]) & (norms[:, 0] > 0.0)))
+        if bad.size:
+            raise ConfigError(f"dictionary: the model echo for r = {r_grid[bad[0]]:g} m is zero "
+                              "or not finite (r beyond the record? check sensing.r_max and "
+                              "signal.record_duration)")
+        atoms = atoms / norms
         self.r_grid = np.array(r_grid, dtype=float)
         self.r_grid.setflags(write=False)   # shared by every EchoObservation of this grid
         self.n_samples = atoms.shape[1]

@@ -21,15 +21,30 @@ from ugw_slam.errors import GeometryError
 FloatArray = NDArray[np.float64]
 
 
+def _real(value: ArrayLike, name: str) -> FloatArray:
+    """`value` as a float array; GeometryError naming `name` if it is not real numbers."""
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):  # strings, None, ragged lists, complex numbers
+        raise GeometryError(f"{name}: expected real numbers, got {_short(value)}") from None
+
+
+def _short(value: object, limit: int = 60) -> str:
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def wrap_angle(a: ArrayLike) -> FloatArray | float:
     """Wrap angles to [-π, π)."""
-    out = (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    out = (_real(a, "angle") + np.pi) % (2.0 * np.pi) - np.pi
     return float(out) if out.ndim == 0 else out
 
 
 def as_points(points: ArrayLike, name: str = "points") -> FloatArray:
     """Validate and return an (N, 2) float array (a single (2,) point becomes (1, 2))."""
-    p = np.asarray(points, dtype=float)
+    p = _real(points, name)
     if p.ndim == 1:
         p = p.reshape(1, -1)
     if p.ndim != 2 or p.shape[1] != 2:
@@ -45,8 +60,11 @@ def line_distance(points: ArrayLike, r: ArrayLike, theta: ArrayLike) -> FloatArr
     Broadcasts points (N, 2) against lines (K,) to (N, K).
     """
     p = as_points(points)
-    th = np.atleast_1d(np.asarray(theta, dtype=float))
-    rr = np.atleast_1d(np.asarray(r, dtype=float))
+    th = np.atleast_1d(_real(theta, "line θ"))
+    rr = np.atleast_1d(_real(r, "line r"))
+    if rr.ndim != 1 or th.ndim != 1 or (rr.size != th.size and 1 not in (rr.size, th.size)):
+        raise GeometryError(f"lines: r and θ must be 1-D of one length, got shapes {rr.shape} "
+                            f"and {th.shape}")
     return rr[None, :] - (p[:, :1] * np.cos(th)[None, :] + p[:, 1:] * np.sin(th)[None, :])
 
 
@@ -60,8 +78,12 @@ class Plate:
         c = as_points(self.corners, "plate corners")
         if len(c) < 3:
             raise GeometryError(f"plate corners: need at least 3, got {len(c)}")
-        e = np.roll(c, -1, axis=0) - c
-        cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            e = np.roll(c, -1, axis=0) - c
+            cross = (e[:, 0] * np.roll(e, -1, axis=0)[:, 1]
+                     - e[:, 1] * np.roll(e, -1, axis=0)[:, 0])
+        if not np.all(np.isfinite(cross)):
+            raise GeometryError("plate corners: coordinates too large (overflow)")
         if np.any(np.hypot(e[:, 0], e[:, 1]) <= 0.0):
             raise GeometryError("plate corners: repeated corner")
         if not np.all(cross > 0.0):
@@ -73,6 +95,10 @@ class Plate:
     def rectangle(cls, width: float, height: float, angle: float = 0.0,
                   origin: ArrayLike = (0.0, 0.0)) -> Plate:
         """W×H rectangle with its bottom-left corner at `origin`, rotated by `angle` [rad]."""
+        if not all(np.asarray(v).dtype.kind in "iuf" and np.ndim(v) == 0
+                   for v in (width, height, angle)):
+            raise GeometryError(f"plate size and angle must be numbers, got {width!r}×{height!r}, "
+                                f"{angle!r}")
         if not (np.isfinite(width) and np.isfinite(height) and width > 0 and height > 0):
             raise GeometryError(f"plate size must be positive, got {width}×{height}")
         local = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
@@ -122,6 +148,8 @@ class Plate:
         return self.edge_distances(points).min(axis=1)
 
     def contains(self, points: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
+        if not np.all(np.isfinite(margin)):
+            raise GeometryError(f"margin must be finite, got {margin!r}")
         return self.signed_distance(points) >= margin
 
     @property
@@ -147,6 +175,8 @@ PLATE_SPEC = re.compile(
 
 def parse_plate_spec(spec: str) -> tuple[float, float, float, float, float]:
     """'WxH[:angle_deg[:x0,y0]]' → (W, H, angle_deg, x0, y0); GeometryError if malformed."""
+    if not isinstance(spec, str):
+        raise GeometryError(f"plate {spec!r}: expected a string WxH[:angle_deg[:x0,y0]]")
     m = PLATE_SPEC.match(spec)
     err = (f"plate {spec!r}: expected WxH[:angle_deg[:x0,y0]] in metres and degrees, "
            "e.g. 1.7x1.0 or 2.0x1.2:15:0.3,0.1")
@@ -170,19 +200,19 @@ def rotation(angle: float) -> FloatArray:
 def plate_to_world(points: ArrayLike, angle: float, origin: ArrayLike) -> FloatArray:
     """Plate-frame points (metres from the bottom-left corner) → world frame."""
     p = as_points(points)
-    return p @ rotation(angle).T + np.asarray(origin, dtype=float)
+    return p @ rotation(angle).T + as_points(origin, "origin")[0]
 
 
 def world_to_plate(points: ArrayLike, angle: float, origin: ArrayLike) -> FloatArray:
     p = as_points(points)
-    return (p - np.asarray(origin, dtype=float)) @ rotation(angle)
+    return (p - as_points(origin, "origin")[0]) @ rotation(angle)
 
 
 def sensor_position(pose: ArrayLike, offset: ArrayLike = (0.0, 0.0)) -> FloatArray:
     """Sensor position(s) = pose ∘ offset; pose (3,) or (N, 3) → (2,) or (N, 2)."""
-    x = np.asarray(pose, dtype=float)
-    o = np.asarray(offset, dtype=float)
-    if x.shape[-1] != 3 or o.shape != (2,):
+    x = _real(pose, "pose")
+    o = _real(offset, "sensor offset")
+    if x.ndim == 0 or x.shape[-1] != 3 or o.shape != (2,):
         raise GeometryError(f"pose must be (..., 3) and offset (2,), got {x.shape}, {o.shape}")
     c, s = np.cos(x[..., 2]), np.sin(x[..., 2])
     return np.stack([x[..., 0] + c * o[0] - s * o[1], x[..., 1] + s * o[0] + c * o[1]], axis=-1)

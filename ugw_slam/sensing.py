@@ -7,8 +7,9 @@ correlate with the propagation model over the r grid (eq. 3.1); take the Hilbert
 std that white noise alone gives z'(r) (1/√Σw², w the window); else run the first-echo
 detector.
 
-Signal checks (each a `SignalError` naming the problem): not 1-D real numbers, empty,
-NaN/inf, a stated sampling rate different from the pipeline's, fewer samples than one
+Signal checks (each a `SignalError` naming the problem): not 1-D real numbers (complex,
+boolean, object, string and masked arrays are refused), empty, NaN/inf, a stated sampling
+rate that is not a number or differs from the pipeline's, fewer samples than one
 record (`signal.record_duration × signal.sampling_rate`), constant, or clipped (after the
 crosstalk window, three or more samples exactly at the largest magnitude, two of them
 adjacent; a clipped direct wave is harmless and accepted). A longer
@@ -124,6 +125,8 @@ class SensingPipeline:
                 except SignalError as exc:
                     row = k if rows is None else rows[k]
                     raise SignalError(f"measurement {row}: {exc}") from None
+            if not records:
+                return []
             z = np.stack(records)
         corr = self.correlator.correlation(z)
         env = envelope(corr)
@@ -161,11 +164,17 @@ def _correlator(cfg: Config, model: PropagationModel) -> Correlator:
 
 def _validated(signal: ArrayLike, n_samples: int, fs: float,
                given_fs: float | None) -> FloatArray:
-    if given_fs is not None and not np.isclose(given_fs, fs, rtol=1e-9, atol=0.0):
-        raise SignalError(f"signal: sampled at {given_fs:g} Hz but the pipeline expects "
-                          f"{fs:g} Hz (set signal.sampling_rate = {given_fs:g})")
+    if given_fs is not None:
+        if isinstance(given_fs, bool) or not isinstance(given_fs, int | float | np.integer
+                                                        | np.floating):
+            raise SignalError(f"signal: sampling rate must be a number in Hz, got {given_fs!r}")
+        if not np.isclose(given_fs, fs, rtol=1e-9, atol=0.0):
+            raise SignalError(f"signal: sampled at {given_fs:g} Hz but the pipeline expects "
+                              f"{fs:g} Hz (set signal.sampling_rate = {given_fs:g})")
+    if np.ma.is_masked(signal):
+        raise SignalError("signal: masked samples (fill or drop them first)")
     z = np.asarray(signal)
-    if z.dtype.kind not in "biuf":
+    if z.dtype.kind not in "iuf":
         raise SignalError(f"signal: expected real numbers, got dtype {z.dtype}")
     if z.ndim != 1:
         raise SignalError(f"signal: expected a 1-D record, got shape {z.shape}")

@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from ugw_slam.cli.common import add_common_arguments, run_command
+from ugw_slam.cli.common import add_common_arguments, one_line_usage_errors, run_command
 
 #: (name, module, one-line help). Each module follows `ugw_slam.cli.common.Subcommand`.
 SUBCOMMANDS: list[tuple[str, str, str]] = [
@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "guided waves. Every subcommand writes result.json, config.toml and "
                     "figures into --out.",
     )
+    one_line_usage_errors(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name, help_text in SUBCOMMANDS:
         p = sub.add_parser(name, help=help_text, description=help_text)

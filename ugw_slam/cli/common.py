@@ -4,7 +4,10 @@ A subcommand module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args, config, out) -> int``. `run_command` resolves the configuration (defaults, then
 the TOML file, then flags the module maps in ``config_overrides(args)``), creates the output
 directory, writes ``config.toml`` there *before* the work starts, and turns any `UgwError`
-into one line on stderr with exit code 1.
+(and any `OSError` — a file that cannot be read or written: disk full, permission, a
+directory in the way — or `MemoryError`) into one line on stderr with exit code 1. A usage
+error of a subcommand's flags is one line on stderr with exit code 2 (argparse's
+convention), without the usage text.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NoReturn, Protocol
 
 import numpy as np
 
@@ -34,6 +37,8 @@ class Subcommand(Protocol):
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """--config, --seed and --out; usage errors of this parser become one line (exit 2)."""
+    one_line_usage_errors(parser)
     g = parser.add_argument_group("common options")
     g.add_argument("--config", metavar="FILE.toml", type=Path,
                    help="configuration file; keys not given keep the Table 3.1 defaults")
@@ -41,6 +46,14 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                    help="random seed (default: the config's seed, 0)")
     g.add_argument("--out", metavar="DIR", type=Path, default=None,
                    help="output directory (default: runs/<subcommand>-<timestamp>)")
+
+
+def one_line_usage_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Make `parser.error` print one line, pointing at --help, and exit with 2 (no usage)."""
+    def error(message: str) -> NoReturn:
+        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+    parser.error = error  # type: ignore[method-assign]
+    return parser
 
 
 def resolve_config(args: argparse.Namespace,
@@ -61,6 +74,15 @@ def output_dir(name: str, out: Path | None) -> Path:
     except OSError as exc:
         raise UgwError(f"{out}: cannot create output directory ({exc.strerror})") from None
     return out
+
+
+def one_line(exc: BaseException) -> str:
+    """The error message on one line: 'FILE: reason' for an OSError, else str(exc)."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 def _jsonable(obj: Any) -> Any:
@@ -89,7 +111,14 @@ def run_command(module: Any, args: argparse.Namespace) -> int:
         config.write(out / "config.toml")
         return int(module.run(args, config, out))
     except UgwError as exc:
-        print(f"ugw {module.NAME}: error: {exc}", file=sys.stderr)
+        print(f"ugw {module.NAME}: error: {one_line(exc)}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"ugw {module.NAME}: error: {one_line(exc)}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"ugw {module.NAME}: error: out of memory (an input asks for too much data)",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"ugw {module.NAME}: interrupted", file=sys.stderr)
