@@ -11,7 +11,7 @@ import pytest
 from explorer.cli.main import main
 from ugw_slam.config import Config
 from ugw_slam.dataset import DatasetMeta, DatasetWriter, read_dataset
-from ugw_slam.errors import DatasetError, GeometryError, SignalError, UgwError
+from ugw_slam.errors import DatasetError, GeometryError, UgwError
 from ugw_slam.excitation import tone_burst
 from ugw_slam.measurement import Measurement
 from ugw_slam.offline import process_dataset
@@ -140,7 +140,8 @@ def test_bad_record_names_its_row(tmp_path: Path) -> None:
         for i in range(3):
             z = np.full(800, 0.5) if i == 2 else rng.normal(size=800)
             w.append(Measurement(float(i), z, np.array([0.5, 0.5, 0.0])))
-    with pytest.raises(SignalError, match=r"measurement 2: signal: constant record"):
+    with pytest.raises(DatasetError, match=r"bad.h5: /measurements/signal: measurement 2: "
+                                           r"signal: constant record"):
         process_dataset(path)
 
 

@@ -44,7 +44,7 @@ from ugw_slam.backends.echo_model import between, compose
 from ugw_slam.backends.trajectory import max_corner_error
 from ugw_slam.config import Config, MaterialConfig
 from ugw_slam.dataset import Dataset, read_dataset
-from ugw_slam.errors import ConfigError, DatasetError
+from ugw_slam.errors import ConfigError, DatasetError, SignalError
 from ugw_slam.geometry import Plate, sensor_position
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import GRID_KINDS, PlateMapper
@@ -178,7 +178,10 @@ def _sense(pipeline: SensingPipeline, dataset: Dataset,
     out: list[EchoObservation] = []
     for k in range(0, len(rows), SENSE_BLOCK):
         block = rows[k:k + SENSE_BLOCK]
-        out += pipeline.process_batch(dataset.signal[block], fs, rows=block.tolist())
+        try:
+            out += pipeline.process_batch(dataset.signal[block], fs, rows=block.tolist())
+        except SignalError as exc:
+            raise DatasetError(f"{dataset.path}: /measurements/signal: {exc}") from None
     return out
 
 
@@ -198,7 +201,11 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
     if len(ds) == 0:
         raise DatasetError(f"{ds.path}: no measurements")
     cfg = dataset_config(ds, config if config is not None else Config())
-    pipeline = SensingPipeline.from_config(cfg)
+    try:
+        pipeline = SensingPipeline.from_config(cfg)
+    except ConfigError as exc:
+        raise DatasetError(f"{ds.path}: records of {ds.signal.shape[1]} samples at "
+                           f"{ds.meta.sampling_rate:g} Hz cannot be processed: {exc}") from None
     offset = np.asarray(ds.meta.sensor_offset, dtype=float)
     plate_true = None if ds.ground_truth_corners is None else Plate(ds.ground_truth_corners)
     landmark = None
