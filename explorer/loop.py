@@ -23,6 +23,20 @@ valid frontier points, the motion layer plans a safe sensor path and the robot d
 
 All geometry is in the world frame; the start is given in the plate frame. Distances are
 sensor path lengths. The result is a deterministic function of the configuration.
+
+SLAM mode (backend.kind ≠ ground-truth: dead-reckoning, factor-graph, ekf). There is no
+tracker: the robot reports drifting wheel odometry (`WheelOdometry`, explorer/robot.py) and
+the pose backend (ugw_slam.backends) turns the odometry increment and the first echo of each
+measurement into pose estimates, starting from the known start pose. Everything that decides
+(mapper, clearance bound, echo gate, frontiers, strategy, path planning) sees only the
+backend's current estimate; the robot executes the planned motion relative to where it
+believes it is, so its true path is the plan moved by the estimate's error. The beamforming
+rectangle seeds the backend's plate landmark once `PlateStability` holds, and whenever the
+smoothed trajectory moves by more than backend.rebuild_tolerance (`trajectory_moved`), the
+mapper and the clearance bound are rebuilt from the stored measurements at the backend's
+current sensor positions. Coverage, min_edge_distance_m and trace.sensor_xy use the true
+poses; the result adds the estimated and true trajectories and the SLAM errors
+(`slam_errors`: world frame and after SE(2) alignment).
 """
 
 from __future__ import annotations
@@ -44,11 +58,14 @@ from explorer.motion import (
     plan_path,
     safe_cells,
 )
-from explorer.robot import PoseSource, Robot, make_robot
+from explorer.robot import PoseSource, Robot, WheelOdometry, make_robot
 from explorer.strategies import PlanningContext, Strategy, make_strategy
+from ugw_slam.backends import make_backend
+from ugw_slam.backends.base import PlateStability
+from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajectory_moved
 from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError, UgwError
-from ugw_slam.geometry import Plate, plate_to_world
+from ugw_slam.errors import ConfigError
+from ugw_slam.geometry import Plate, plate_to_world, rotation, sensor_position
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.observation import EchoObservation
 
@@ -57,6 +74,11 @@ FloatArray = NDArray[np.float64]
 STOP_NO_VALID = "no_valid_frontier"
 STOP_MAX_DISTANCE = "max_distance"
 STOP_OFF_PLATE = "sensor_off_plate"
+STOP_OFF_GRID = "estimate_off_grid"
+#: the backend's odometry heading std per step is this many times the simulated one: the
+#: simulated heading error is a per-run bias (correlated over the run), which independent
+#: per-step factors with the nominal std would trust far too much
+ODOMETRY_INFLATION = 10.0
 
 
 @dataclass
@@ -81,10 +103,19 @@ class ExplorationResult:
     replans: int = 0
     echoes_rejected: int = 0
     unreachable_frontiers: int = 0
+    # SLAM mode only: (N, 3) estimated and true robot poses at the measurements, the SLAM
+    # errors of `slam_errors`, the numbers of map rebuilds and of landmark re-seedings
+    trajectory_estimate: list[list[float]] | None = None
+    trajectory_true: list[list[float]] | None = None
+    slam: dict[str, float] | None = None
+    rebuilds: int = 0
+    reseeds: int = 0
 
     def to_json(self) -> dict[str, Any]:
-        """The result.json schema of DESIGN.md (plus robot and replans)."""
-        return {
+        """The result.json schema of DESIGN.md (plus robot and replans); SLAM runs add
+        ate_rmse_m and max_corner_error_m (world frame, the targets), their SE(2)-aligned
+        values, and the estimated and true trajectories."""
+        out = {
             "strategy": self.strategy, "grid": self.grid, "backend": self.backend,
             "seed": self.seed, "robot": self.robot,
             "plate_true": self.plate_true.to_json(),
@@ -100,6 +131,21 @@ class ExplorationResult:
             "replans": self.replans, "echoes_rejected": self.echoes_rejected,
             "unreachable_frontiers": self.unreachable_frontiers,
         }
+        if self.slam is not None:
+            out.update({
+                "ate_rmse_m": self.slam["ate_raw_m"],
+                "max_corner_error_m": _finite_or_none(self.slam["corner_raw_m"]),
+                "ate_rmse_aligned_m": self.slam["ate_m"],
+                "max_corner_error_aligned_m": _finite_or_none(self.slam["corner_m"]),
+                "map_rebuilds": self.rebuilds, "landmark_reseeds": self.reseeds,
+                "trajectory": {"frame": "world", "pose": "robot (x, y, yaw)",
+                               "estimate": self.trajectory_estimate,
+                               "true": self.trajectory_true}})
+        return out
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if np.isfinite(value) else None
 
 
 @dataclass
@@ -180,9 +226,6 @@ class ExplorationRun:
         from ugw_slam.sensing import SensingPipeline
         from ugw_slam.simulator import PulseEchoSimulator
 
-        if config.backend.kind != "ground-truth":
-            raise UgwError(f"backend.kind = {config.backend.kind!r}: not yet available in the "
-                           "exploration loop (only 'ground-truth' works for now)")
         self.config = config
         ex = config.explorer
         self.plate = true_plate(config)
@@ -191,8 +234,8 @@ class ExplorationRun:
             raise ConfigError(f"explorer.start_x/start_y: ({ex.start_x}, {ex.start_y}) m is "
                               "not on the plate")
         self.spec = exploration_grid(config, self.plate, start)
-        seeds = np.random.SeedSequence(config.seed).spawn(4)
-        self.sim_rng, self.robot_rng, self.pose_rng, self.plan_rng = (
+        seeds = np.random.SeedSequence(config.seed).spawn(5)
+        self.sim_rng, self.robot_rng, self.pose_rng, self.plan_rng, self.odo_rng = (
             np.random.default_rng(s) for s in seeds)
         self.simulator = PulseEchoSimulator.from_config(config, self.plate)
         self.pipeline = SensingPipeline.from_config(config)
@@ -221,20 +264,54 @@ class ExplorationRun:
         self.margin = safety_margin(config)
         self._safe: NDArray[np.bool_] | None = None
         self.unreachable = 0
+        self.slam = config.backend.kind != "ground-truth"
+        if self.slam:
+            self._init_slam()
+
+    def _init_slam(self) -> None:
+        """Backend at the known start pose (with the robot's own sensor offset), odometry."""
+        ox, oy = self.robot.sensor_offset
+        b = self.config.backend
+        self._slam_config = self.config.replace(**{
+            "robot.sensor_offset_x": float(ox), "robot.sensor_offset_y": float(oy),
+            "backend.odometry_rotation_noise_deg_per_m":
+                ODOMETRY_INFLATION * b.odometry_rotation_noise_deg_per_m})
+        cfg = self._slam_config
+        self._start_pose = np.array(self.robot.pose, dtype=float)
+        self.backend = make_backend(cfg, self._start_pose, cfg.backend.kind)
+        self.odometry = WheelOdometry(self.config.backend, self.odo_rng)
+        self.stability = PlateStability.from_config(cfg.backend)
+        self.reseed_stability = PlateStability.from_config(cfg.backend)
+        self._odometry_from = self._start_pose.copy()
+        self._fed: list[tuple[FloatArray, float | None]] = []  # what the backend was given
+        self._seeded_at: int | None = None       # measurement index of the landmark seeding
+        self._map_poses: list[FloatArray] = []   # pose estimate each mapped measurement used
+        self._true_poses: list[FloatArray] = []
+        self._frame: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self.rebuilds = 0
+        self.reseeds = 0
 
     # -- one measurement ------------------------------------------------------------
-    def measure(self) -> bool:
-        """One measurement at the current pose; False if the sensor is off the plate."""
+    def measure(self) -> str:
+        """One measurement at the current pose; "" on success, else the stop reason (sensor
+        off the true plate, or in SLAM mode the estimate off the grid)."""
         true_xy = self.robot.sensor_xy
         if not self.plate.contains(true_xy[None, :])[0]:
-            return False
+            return STOP_OFF_PLATE
         signal = self.simulator.measure(true_xy, self.sim_rng)
         raw = self.pipeline.process(signal)
-        self.sensor_est = self.pose_source.sensor_xy(self.pose_rng)
+        if self.slam:
+            pose_est = self._estimate_pose(raw.first_echo)
+            if not self.spec.contains(self.sensor_est[None, :])[0]:
+                return STOP_OFF_GRID
+        else:
+            self.sensor_est = self.pose_source.sensor_xy(self.pose_rng)
         obs = self.gate(raw)
         self.mapper.update(self.sensor_est, obs)
         self.clearance.update(self.sensor_est, obs.first_echo)
         self._safe = None
+        if self.slam:
+            self._follow_estimate(pose_est)
         labelled = self.mapper.in_plate
         n_in = int(np.count_nonzero(labelled & self.inside_true))
         cov = n_in * self.cell_share
@@ -250,7 +327,95 @@ class ExplorationRun:
         st.trajectory = t["sensor_xy"]
         if self.observer is not None:
             self.observer(st)
-        return True
+        return ""
+
+    # -- SLAM mode --------------------------------------------------------------------
+    def _estimate_pose(self, first_echo: float | None) -> FloatArray:
+        """Odometry increment since the last measurement and the first echo to the backend;
+        sets the believed sensor position and the true→estimate frame map; returns the pose."""
+        pose_true = np.array(self.robot.pose, dtype=float)
+        u = self.odometry.increment(self._odometry_from, pose_true, self.odo_rng)
+        self._odometry_from = pose_true
+        self.backend.add(u, first_echo)
+        self._fed.append((u, first_echo))
+        self._true_poses.append(pose_true)
+        return self._set_belief(self.backend.current_pose())
+
+    def _set_belief(self, pose_est: FloatArray) -> FloatArray:
+        """Believed sensor position and the map from the true to the believed frame."""
+        pose_true = self._odometry_from
+        self.sensor_est = sensor_position(pose_est, self.robot.sensor_offset)
+        self._frame = (rotation(float(pose_est[2] - pose_true[2])), pose_true[:2].copy(),
+                       pose_est[:2].copy())
+        return pose_est
+
+    def _follow_estimate(self, pose_est: FloatArray) -> None:
+        """Seed the landmark once the rectangle is stable (and re-seed it, see `_reseed`);
+        rebuild the maps at the backend's poses when the smoothed trajectory has moved."""
+        self._map_poses.append(pose_est)
+        if self.backend.name != "dead-reckoning":
+            est = self.mapper.estimate()
+            plate = None if est is None else est.plate
+            if self.backend.plate() is None:
+                if self.stability.update(plate) and plate is not None:
+                    self.backend.initialize_plate(plate)
+                    self._seeded_at = len(self._fed) - 1
+            elif self._needs_reseed(plate):
+                self._reseed(plate)
+        poses = self.backend.poses()
+        offset = self.robot.sensor_offset
+        mapped = sensor_position(np.array(self._map_poses), offset)
+        current = sensor_position(poses, offset)
+        zeros = np.zeros((len(poses), 1))
+        if not trajectory_moved(np.hstack([mapped, zeros]), np.hstack([current, zeros]),
+                                self.config.backend.rebuild_tolerance):
+            return
+        if not np.all(self.spec.contains(current)):
+            return  # keep the old maps rather than drop measurements off the grid
+        observations = list(self.mapper.observations)
+        self.mapper.rebuild(current, observations)
+        self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
+        for xy, obs in zip(current, observations, strict=True):
+            self.clearance.update(xy, obs.first_echo)
+        self._map_poses = list(poses)
+        self._set_belief(poses[-1])
+        self.rebuilds += 1
+        self._safe = None
+
+    def _needs_reseed(self, plate: Plate | None) -> bool:
+        """The landmark was seeded from a wrong rectangle (typically a ghost edge from a
+        second-order echo, stable while the robot moves parallel to it): the mapper's
+        rectangle, built at the backend's own poses, has moved away from the landmark by
+        more than backend.echo_gate and is stable there."""
+        landmark = self.backend.plate()
+        if plate is None or landmark is None:
+            self.reseed_stability.update(None)
+            return False
+        if max_corner_error(plate, landmark) <= self.config.backend.echo_gate:
+            self.reseed_stability.update(None)
+            return False
+        return self.reseed_stability.update(plate)
+
+    def _reseed(self, plate: Plate) -> None:
+        """A fresh backend fed the same measurements, seeded with `plate` where the landmark
+        was first seeded, as if that rectangle had been known then."""
+        cfg = self._slam_config
+        backend = make_backend(cfg, self._start_pose, cfg.backend.kind)
+        for k, (u, echo) in enumerate(self._fed):
+            backend.add(u, echo)
+            if k == self._seeded_at:
+                backend.initialize_plate(plate)
+        self.backend = backend
+        self.reseed_stability.update(None)
+        self.reseeds += 1
+
+    def to_true(self, point: FloatArray) -> FloatArray:
+        """A point of the estimate (world) frame where the robot, which moves relative to
+        its belief, will take it: the identity with ground-truth poses."""
+        if not self.slam or self._frame is None:
+            return point
+        rot, true_xy, est_xy = self._frame
+        return rot.T @ (point - est_xy) + true_xy
 
     def gate(self, obs: EchoObservation) -> EchoObservation:
         """Drop a first echo that contradicts earlier ones (the edge distance is 1-Lipschitz:
@@ -327,11 +492,12 @@ class ExplorationRun:
         """Drive the sensor up to `step` along the waypoints; returns the travelled length."""
         moved = 0.0
         while waypoints and step - moved > 1e-6:
-            m = self.robot.drive(waypoints[0], step - moved, self.robot_rng)
+            target = self.to_true(waypoints[0])
+            m = self.robot.drive(target, step - moved, self.robot_rng)
             self.min_edge = min(self.min_edge,
                                 float(self.plate.signed_distance(m.sensor_path).min()))
             moved += m.travelled
-            if np.hypot(*(self.robot.sensor_xy - waypoints[0])) < 1e-3:
+            if np.hypot(*(self.robot.sensor_xy - target)) < 1e-3:
                 waypoints.pop(0)
             elif m.travelled < 1e-9:
                 break
@@ -371,8 +537,8 @@ class ExplorationRun:
                 continue
             self.travelled += moved
             since_plan += moved
-            if not self.measure():
-                stopped = STOP_OFF_PLATE
+            stopped = self.measure()
+            if stopped:
                 break
             bar.update(moved)
             bar.set_postfix_str(f"coverage {self.state.coverage:.1%}, "
@@ -386,7 +552,7 @@ class ExplorationRun:
         bar.close()
         estimate = self.mapper.estimate()
         t = self.trace
-        return ExplorationResult(
+        result = ExplorationResult(
             strategy=self.strategy.name, grid=ex.grid, backend=self.config.backend.kind,
             seed=self.config.seed, plate_true=self.plate,
             plate_estimate=estimate.plate if estimate is not None else None,
@@ -395,6 +561,19 @@ class ExplorationRun:
             min_edge_distance_m=self.min_edge, stopped_because=stopped,
             steps=len(t["distance_m"]), robot=self.config.robot.kind, replans=self.replans,
             echoes_rejected=self.rejected, unreachable_frontiers=self.unreachable)
+        if self.slam:
+            self._slam_result(result)
+        return result
+
+    def _slam_result(self, result: ExplorationResult) -> None:
+        """Trajectories and SLAM errors (world frame and SE(2)-aligned) of a SLAM run."""
+        poses = self.backend.poses()
+        true = np.array(self._true_poses).reshape(-1, 3)
+        result.trajectory_estimate = poses.tolist()
+        result.trajectory_true = true.tolist()
+        result.rebuilds, result.reseeds = self.rebuilds, self.reseeds
+        if len(poses) >= 2:
+            result.slam = slam_errors(poses, true, result.plate_estimate, self.plate)
 
 
 def run_exploration(config: Config, *, progress: bool = False,

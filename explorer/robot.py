@@ -11,7 +11,24 @@
 
 Both integrate in small steps, return the true sensor positions they passed (the loop keeps
 the smallest true edge distance of the run) and report their true pose to a `PoseSource`,
-which may add Gaussian position noise.
+which may add Gaussian position noise (thesis mode: an external tracker), or their motion
+to a `WheelOdometry`, which reports drifting increments (SLAM mode: no tracker).
+
+Wheel-odometry model (`WheelOdometry`). A crawler's odometry error is mostly systematic (wheel
+radius, track width, a constant slip on the painted steel) with a small random part. For a
+true increment u = (dx, dy, dψ) of the rotation centre, ℓ = |(dx, dy)|, the report is
+
+    û = ((1 + b_s)·dx + ε_x, (1 + b_s)·dy + ε_y, dψ + b_ψ·ℓ + ε_ψ)
+
+with per-run biases drawn once, b_s ~ N(0, σ_t²) and b_ψ ~ N(0, σ_r²) [rad/m]
+(σ_t = backend.odometry_translation_noise, σ_r = backend.odometry_rotation_noise_deg_per_m),
+and per-increment noise whose variance grows linearly with the distance (a random walk in
+distance, independent of how often the robot reports): ε_x, ε_y ~ N(0, σ_t²·ℓ·ℓ_c),
+ε_ψ ~ N(0, σ_r²·ℓ·ℓ_c + (σ_turn·dψ)²), ℓ_c = SLIP_LENGTH, σ_turn =
+backend.odometry_turn_noise. Over a straight drive of length D the position error along the
+drive then has std σ_t·√(D² + D·ℓ_c) ≈ σ_t·D (5 % of the distance by default) and the heading
+error σ_r·√(D² + D·ℓ_c) ≈ σ_r·D (2°/m): the drift grows with distance, the heading part makes
+the position error grow quadratically, as a real crawler's does.
 """
 
 from __future__ import annotations
@@ -22,11 +39,15 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.config import RobotConfig
+from ugw_slam.backends.echo_model import between
+from ugw_slam.config import BackendConfig, RobotConfig
 from ugw_slam.errors import ConfigError
 from ugw_slam.geometry import as_points, sensor_position, wrap_angle
 
 FloatArray = NDArray[np.float64]
+
+#: correlation length ℓ_c of the random odometry error [m] (module docstring)
+SLIP_LENGTH = 0.01
 
 
 @dataclass(frozen=True)
@@ -163,6 +184,32 @@ class PoseSource:
 
     def sensor_xy(self, rng: np.random.Generator) -> FloatArray:
         return sensor_position(self.pose(rng), self.robot.sensor_offset)
+
+
+class WheelOdometry:
+    """Drifting wheel odometry of one run (module docstring): per-run scale and heading
+    biases drawn from `rng` at construction, per-increment noise drawn in `increment`."""
+
+    def __init__(self, config: BackendConfig, rng: np.random.Generator) -> None:
+        self.translation_noise = config.odometry_translation_noise
+        self.rotation_noise = np.deg2rad(config.odometry_rotation_noise_deg_per_m)
+        self.turn_noise = config.odometry_turn_noise
+        self.scale_bias = float(rng.normal(0.0, self.translation_noise))
+        self.heading_bias = float(rng.normal(0.0, self.rotation_noise))
+
+    def increment(self, true_from: ArrayLike, true_to: ArrayLike,
+                  rng: np.random.Generator) -> FloatArray:
+        """Reported increment û (robot frame of `true_from`) for the true motion between the
+        two poses."""
+        u = between(true_from, true_to)
+        length = float(np.hypot(u[0], u[1]))
+        eps = rng.normal(0.0, 1.0, 3)
+        walk = np.sqrt(length * SLIP_LENGTH)
+        sigma_yaw = np.hypot(self.rotation_noise * walk, self.turn_noise * u[2])
+        return np.array([
+            (1.0 + self.scale_bias) * u[0] + self.translation_noise * walk * eps[0],
+            (1.0 + self.scale_bias) * u[1] + self.translation_noise * walk * eps[1],
+            u[2] + self.heading_bias * length + sigma_yaw * eps[2]])
 
 
 def make_robot(config: RobotConfig, sensor_xy: ArrayLike, yaw: float = 0.0) -> Robot:

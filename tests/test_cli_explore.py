@@ -29,6 +29,9 @@ def test_usage_and_backend_errors(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["explore", "--plate", "1x", "--out", str(tmp_path)])
     assert exc.value.code == 2
-    code = main(["explore", "--backend", "factor-graph", "--out", str(tmp_path / "b")])
+    with pytest.raises(SystemExit) as exc:
+        main(["explore", "--backend", "tracker", "--out", str(tmp_path / "b")])
+    assert exc.value.code == 2
+    code = main(["explore", "--start", "5,5", "--out", str(tmp_path / "c")])
     assert code == 1
-    assert "not yet available" in capsys.readouterr().err
+    assert "explorer.start" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from explorer.loop import (
     safety_margin,
 )
 from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError, UgwError
+from ugw_slam.errors import ConfigError
 from ugw_slam.observation import EchoObservation
 
 #: a small plate and grid so that a whole exploration takes a couple of seconds
@@ -87,8 +87,8 @@ def test_contradicting_echo_is_gated():
 
 
 def test_bad_configurations_are_clear_errors():
-    with pytest.raises(UgwError, match="not yet available"):
-        run_exploration(Config().replace(**SMALL, **{"backend.kind": "ekf"}))
+    with pytest.raises(ConfigError, match="backend.kind"):
+        run_exploration(Config().replace(**SMALL, **{"backend.kind": "tracker"}))
     with pytest.raises(ConfigError, match="explorer.grid_half_extent"):
         run_exploration(Config().replace(**{**SMALL, "mapping.grid_margin": 0.3}))
     with pytest.raises(ConfigError, match="explorer.start"):

@@ -259,7 +259,7 @@ class BackendConfig(_Section):
     relinearize_plate_theta_deg: float = _num(0.25, 0.0, 90.0, lo_open=True,
                                               doc="iSAM2 relinearisation threshold of θ0 [deg]")
     relinearize_skip: int = _num(1, 1, 1000, doc="iSAM2 relinearisation interval [updates]")
-    rebuild_tolerance: float = _num(0.01, 0.0, 10.0, lo_open=True,
+    rebuild_tolerance: float = _num(0.03, 0.0, 10.0, lo_open=True,
                                     doc="rebuild the maps when an estimated sensor position "
                                         "moved by more than this [m]")
 

@@ -1,7 +1,11 @@
 """`ugw explore`: one autonomous exploration in simulation (the project's main job).
 
 Writes result.json (DESIGN.md schema, world frame), config.toml (by run_command), Fig.-3.10
-snapshots (snapshot_stepNNNN.png), exploration.gif, and prints a short summary.
+snapshots (snapshot_stepNNNN.png), exploration.gif, and prints a short summary. With a SLAM
+backend (--backend factor-graph | ekf | dead-reckoning) it also writes the estimated and the
+true robot trajectories as TUM files (trajectory.tum, trajectory_true.tum; time stamp =
+measurement index × explorer.measure_step / robot.max_speed), e.g. for `evo_ape tum
+trajectory_true.tum trajectory.tum`.
 """
 
 from __future__ import annotations
@@ -10,6 +14,8 @@ import argparse
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from explorer.cli.options import add_world_arguments, world_overrides
 from ugw_slam.config import Config
@@ -55,6 +61,13 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     data = result.to_json()
     data["wall_time_s"] = round(wall, 3)
     write_json(out / "result.json", data)
+    if result.trajectory_estimate is not None and result.trajectory_true is not None:
+        from ugw_slam.backends.trajectory import write_tum
+
+        dt = config.explorer.measure_step / config.robot.max_speed
+        times = dt * np.arange(len(result.trajectory_true))
+        write_tum(out / "trajectory.tum", times, result.trajectory_estimate)
+        write_tum(out / "trajectory_true.tum", times, result.trajectory_true)
     snapshots = save_snapshots(recorder.frames, out)
     if not args.no_gif:
         write_gif(recorder.frames, out / "exploration.gif")
@@ -66,6 +79,14 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
           f"{result.replans} replans")
     print(f"  smallest sensor-to-edge distance {result.min_edge_distance_m * 100:.1f} cm; "
           f"stopped: {result.stopped_because}; exploration {wall:.1f} s")
+    if "ate_rmse_m" in data:
+        corner = data["max_corner_error_m"]
+        aligned = data["max_corner_error_aligned_m"]
+        print(f"  SLAM ({result.backend}): ATE {data['ate_rmse_m'] * 100:.1f} cm, corner error "
+              + ("n/a" if corner is None else f"{corner * 100:.1f} cm")
+              + f" (world frame); after SE(2) alignment {data['ate_rmse_aligned_m'] * 100:.1f}"
+              + " cm, " + ("n/a" if aligned is None else f"{aligned * 100:.1f} cm")
+              + f"; {result.rebuilds} map rebuilds; wrote trajectory.tum, trajectory_true.tum")
     print(f"  wrote {out / 'result.json'}, {len(snapshots)} snapshots"
           + ("" if args.no_gif else ", exploration.gif"))
     return 0

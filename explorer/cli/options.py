@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ugw_slam.backends import BACKENDS
 from ugw_slam.errors import GeometryError
 from ugw_slam.geometry import parse_plate_spec
 
@@ -46,8 +47,9 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--grid", choices=("occupancy", "inplate"),
                    help="occupancy grid (ch. 3) or in-plate points grid (ch. 4)")
     g.add_argument("--robot", choices=("particle", "unicycle"), help="simulated robot")
-    g.add_argument("--backend", choices=("ground-truth", "factor-graph", "ekf"),
-                   help="pose backend")
+    g.add_argument("--backend", choices=BACKENDS,
+                   help="pose backend: ground-truth (tracker poses, the thesis) or, with "
+                        "drifting odometry and no tracker, factor-graph, ekf, dead-reckoning")
 
 
 def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
