@@ -126,3 +126,7 @@ def make_strategy(name: str, config: ExplorerConfig | None = None) -> Strategy:
     config = config if config is not None else ExplorerConfig()
     fields = getattr(cls, "__dataclass_fields__", {})
     return cls(alpha=config.alpha) if "alpha" in fields else cls()
+
+# Strategies beyond the thesis live in their own modules and add themselves to STRATEGIES;
+# they import this module, so they are imported last.
+import explorer.strategies_lookahead  # noqa: E402, F401, I001

@@ -28,7 +28,7 @@ def context(estimate):
 
 
 def test_registry_and_factory():
-    assert set(STRATEGIES) == {"proposed", "closest", "random", "prior"}
+    assert set(STRATEGIES) == {"proposed", "closest", "random", "prior", "pathgain"}
     for name in STRATEGIES:
         s = make_strategy(name, ExplorerConfig(alpha=0.4))
         assert isinstance(s, Strategy) and s.name == name

@@ -1,0 +1,99 @@
+"""The path-gain planner (explorer.strategies_lookahead): union coverage along a path, the
+case where it disagrees with the thesis' point gain, ambiguity of opposite sides, a run."""
+
+import numpy as np
+import pytest
+
+from explorer.loop import run_exploration
+from explorer.strategies import STRATEGIES, PlanningContext, make_strategy, utilities
+from explorer.strategies_lookahead import (
+    PathGainStrategy,
+    ambiguous_axes,
+    gain_cells,
+    swept_cells,
+)
+from explorer.utility import gain_radius, information_gain
+from ugw_slam.config import Config
+from ugw_slam.errors import GeometryError
+from ugw_slam.geometry import Plate
+from ugw_slam.mapping.grid import GridSpec
+
+
+def test_registered_and_built_by_the_factory():
+    assert STRATEGIES["pathgain"] is PathGainStrategy
+    s = make_strategy("pathgain")
+    assert s.name == "pathgain" and s.multi_step and s.alpha == 0.7
+
+
+def test_swept_area_is_the_stadium_of_the_disks():
+    # a 1 m path on the mid-line of a 4 × 1 m plate: every disk has radius 0.5 − ε = 0.46,
+    # so the union of the disks at Δ … L is a stadium of length L − Δ = 0.98 m
+    spec = GridSpec((0.0, 0.0), 0.01, (100, 400))
+    plate = Plate.rectangle(4.0, 1.0)
+    cells = gain_cells(np.full(spec.shape, 0.5), spec, plate, pool=1)
+    assert cells.area.sum() == pytest.approx(4.0, rel=1e-9)        # all unlabelled
+    covered = swept_cells(cells.xy, np.array([[1.5, 0.5]]), np.array([[2.5, 0.5]]), plate,
+                          step=0.02, shrink=0.04)
+    r = 0.46
+    expected = 2 * r * 0.98 + np.pi * r**2
+    assert covered[0] @ cells.area == pytest.approx(expected, rel=0.01)
+    # a travel budget of 0.5 m ends the path half-way
+    half = swept_cells(cells.xy, np.array([[1.5, 0.5]]), np.array([[2.5, 0.5]]), plate,
+                       step=0.02, shrink=0.04, max_length=np.array([0.5]))
+    assert half[0] @ cells.area == pytest.approx(2 * r * 0.48 + np.pi * r**2, rel=0.01)
+
+
+def test_labelled_and_outside_cells_carry_no_gain():
+    spec = GridSpec((0.0, 0.0), 0.01, (100, 100))
+    prob = np.full(spec.shape, 0.5)
+    prob[:, :50] = 0.05          # labelled in-plate
+    prob[:10, :] = 0.95          # known outside
+    cells = gain_cells(prob, spec, Plate.rectangle(1.0, 1.0), pool=2)
+    assert cells.area.sum() == pytest.approx(0.5 * 0.9, rel=1e-9)
+    with pytest.raises(GeometryError, match="probability"):
+        gain_cells(prob[:50], spec, Plate.rectangle(1.0, 1.0))
+
+
+def test_path_gain_prefers_a_goal_the_point_gain_does_not():
+    # thin 3 × 0.6 m plate, all labelled except a small pocket next to the near goal A and a
+    # band that the sensor crosses only on its way to the far goal B (not in B's own disk)
+    spec = GridSpec((0.0, 0.0), 0.01, (60, 300))
+    plate = Plate.rectangle(3.0, 0.6)
+    x, y = spec.centers()
+    prob = np.full(spec.shape, 0.001)
+    prob[np.hypot(x - 1.9, y - 0.3) <= 0.1] = 0.5                # pocket: 0.031 m²
+    prob[(x >= 0.95) & (x <= 1.2)] = 0.5                          # band: 0.15 m²
+    sensor = np.array([1.5, 0.3])
+    cand = np.array([[1.75, 0.3], [0.6, 0.3]])                    # A (0.25 m), B (0.9 m)
+    point = information_gain(prob, spec, cand, gain_radius(cand, plate))
+    assert point[0] > 10 * point[1]                               # eq. 3.13 wants A
+    ctx = PlanningContext(cand, sensor, prob, spec, plate, plate)
+    assert int(np.argmax(utilities(ctx, plate, 0.0))) == 0
+    one_goal = PathGainStrategy(top_k=0, cost_to_go=0.0, resolve_limit=0.0)
+    score = one_goal.scores(ctx)
+    # J = A / (L + L0): A's pocket 0.0314 m² / 0.35 m; B's band ≈ 0.25 × 0.54 m² / 1.0 m
+    assert score[0] == pytest.approx(np.pi * 0.1**2 / 0.35, rel=0.05)
+    assert score[1] == pytest.approx(0.25 * 0.54 / 1.0, rel=0.05)
+    rng = np.random.default_rng(0)
+    assert one_goal.choose(ctx, rng) == 1
+    # a second goal can only add to a path's score (the "none" continuation is kept)
+    lookahead = PathGainStrategy(cost_to_go=0.0, resolve_limit=0.0).scores(ctx)
+    assert np.all(lookahead >= score - 1e-12)
+
+
+def test_ambiguous_pairs_of_sides():
+    square = Plate.rectangle(1.0, 1.0)
+    assert len(ambiguous_axes(square, np.array([0.5, 0.5]), 0.04)) == 2
+    axes = ambiguous_axes(square, np.array([0.5, 0.3]), 0.04)
+    assert axes.shape == (1, 2) and abs(axes[0, 0]) == pytest.approx(1.0)   # left/right
+    assert len(ambiguous_axes(square, np.array([0.2, 0.3]), 0.04)) == 0
+
+
+def test_short_seeded_run_is_reproducible_and_safe():
+    config = Config().replace(seed=3, **{"explorer.strategy": "pathgain",
+                                         "explorer.max_distance": 0.5})
+    a, b = run_exploration(config), run_exploration(config)
+    assert a.strategy == "pathgain" and a.stopped_because == "max_distance"
+    assert a.sensor_xy == b.sensor_xy and a.coverage == b.coverage
+    assert a.min_edge_distance_m >= 0.05
+    assert a.coverage[-1] > a.coverage[0] + 0.05
