@@ -15,12 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from ugw_slam.errors import GeometryError
 from ugw_slam.mapping.grid import GridSpec
-
-_CROSS = ndimage.generate_binary_structure(2, 1)
 
 
 @dataclass(frozen=True)
@@ -47,6 +44,34 @@ def _check_grid(name: str, grid: NDArray, shape: tuple[int, int] | None = None) 
         raise GeometryError(f"{name}: shape {grid.shape} does not match the grid {shape}")
 
 
+def _frontier_window(in_plate: NDArray[np.bool_], unknown: NDArray[np.bool_] | None
+                     ) -> tuple[tuple[slice, slice], NDArray[np.bool_]] | None:
+    """GetFrontier on the bounding box of the in-plate region grown by one cell: the box and
+    its frontier mask, or None when no cell is in-plate."""
+    in_plate = np.asarray(in_plate, dtype=bool)
+    _check_grid("in_plate", in_plate)
+    if unknown is not None:
+        unknown = np.asarray(unknown, dtype=bool)
+        _check_grid("unknown", unknown, in_plate.shape)
+    rows = np.flatnonzero(in_plate.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(in_plate.any(axis=0))
+    ny, nx = in_plate.shape
+    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, ny)
+    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, nx)
+    window = (slice(r0, r1), slice(c0, c1))
+    inside = in_plate[window]
+    u = ~inside if unknown is None else unknown[window]
+    # binary dilation of the unknown cells by the 4-neighbourhood cross (outside: not unknown)
+    touches = u.copy()
+    touches[1:, :] |= u[:-1, :]
+    touches[:-1, :] |= u[1:, :]
+    touches[:, 1:] |= u[:, :-1]
+    touches[:, :-1] |= u[:, 1:]
+    return window, inside & touches
+
+
 def frontier_mask(in_plate: NDArray[np.bool_],
                   unknown: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """GetFrontier (sec. 3.1.3): in-plate cells with an unknown 4-neighbour.
@@ -56,21 +81,11 @@ def frontier_mask(in_plate: NDArray[np.bool_],
     Cells beyond the grid border count as not unknown. Only the bounding box of the in-plate
     region is processed, so the cost follows the explored area, not the grid size.
     """
-    in_plate = np.asarray(in_plate, dtype=bool)
-    _check_grid("in_plate", in_plate)
-    unknown = ~in_plate if unknown is None else np.asarray(unknown, dtype=bool)
-    _check_grid("unknown", unknown, in_plate.shape)
-    out = np.zeros_like(in_plate)
-    rows = np.flatnonzero(in_plate.any(axis=1))
-    if rows.size == 0:
-        return out
-    cols = np.flatnonzero(in_plate.any(axis=0))
-    ny, nx = in_plate.shape
-    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, ny)
-    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, nx)
-    window = (slice(r0, r1), slice(c0, c1))
-    touches_unknown = ndimage.binary_dilation(unknown[window], structure=_CROSS)
-    out[window] = in_plate[window] & touches_unknown
+    found = _frontier_window(in_plate, unknown)
+    out = np.zeros(np.shape(in_plate), dtype=bool)
+    if found is not None:
+        window, mask = found
+        out[window] = mask
     return out
 
 
@@ -83,7 +98,13 @@ def extract_frontiers(in_plate: NDArray[np.bool_], radius: NDArray[np.float64],
     _check_grid("in_plate", np.asarray(in_plate), spec.shape)
     if not (np.isfinite(rho) and rho >= 0.0):
         raise GeometryError(f"rho: must be finite and >= 0, got {rho!r}")
-    rows, cols = np.nonzero(frontier_mask(in_plate, unknown))
+    found = _frontier_window(in_plate, unknown)
+    if found is None:
+        rows = cols = np.zeros(0, dtype=np.intp)
+    else:
+        (rw, cw), mask = found
+        rows, cols = np.nonzero(mask)
+        rows, cols = rows + rw.start, cols + cw.start
     xy = np.column_stack([spec.origin[0] + (cols + 0.5) * spec.cell,
                           spec.origin[1] + (rows + 0.5) * spec.cell])
     valid = radius[rows, cols] >= rho

@@ -55,16 +55,18 @@ class ClearanceGrid:
         theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
         self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
         self.support = np.full(n_theta, -np.inf)
-        self._sensors: list[FloatArray] = []
-        self._echoes: list[float] = []
+        # echo disks (s_k, d*_k) in a buffer that doubles when full; the first `_n` rows are in use
+        self._disks = np.empty((64, 3))
+        self._n = 0
 
     def upper_bound(self, point: ArrayLike) -> float:
         """min_k (d*_k + |x − s_k|) at one point (+inf before the first echo)."""
-        if not self._echoes:
+        if not self._n:
             return float("inf")
         p = as_points(point, "point")[0]
-        d = np.hypot(*(np.asarray(self._sensors) - p).T)
-        return float(np.min(np.asarray(self._echoes) + d))
+        disks = self._disks[:self._n]
+        d = np.hypot(disks[:, 0] - p[0], disks[:, 1] - p[1])
+        return float(np.min(disks[:, 2] + d))
 
     def update(self, sensor_xy: ArrayLike, first_echo: float | None) -> None:
         """Fold in one measurement; a missing echo (None) says nothing and is skipped."""
@@ -72,8 +74,10 @@ class ClearanceGrid:
             return
         s = as_points(sensor_xy, "sensor_xy")[0]
         first_echo = min(float(first_echo), self.upper_bound(s))
-        self._sensors.append(s)
-        self._echoes.append(first_echo)
+        if self._n == len(self._disks):
+            self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
+        self._disks[self._n] = (s[0], s[1], first_echo)
+        self._n += 1
         np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
                    out=self.support)
 
@@ -89,7 +93,7 @@ class ClearanceGrid:
         """
         spec = self.spec
         out = np.zeros(spec.shape, dtype=bool)
-        if not self._echoes:
+        if not self._n:
             return out
         r0, r1, c0, c1 = 0, spec.shape[0], 0, spec.shape[1]
         if within is not None:

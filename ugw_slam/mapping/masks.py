@@ -4,7 +4,8 @@ With outward normals, a line (r, θ) can be a plate edge only if every point kno
 the plate lies on its plate side, x·n(θ) ≤ r. For a set S that is r ≥ h_S(θ), where
 h_S(θ) = max_{x∈S} x·n(θ) is the support function of S. Because h_S equals the support
 function of the convex hull of S, only the leftmost and rightmost cell of every grid row
-are needed (every cell lies on a horizontal segment between those two).
+are needed (every cell lies on a horizontal segment between those two), and of those only
+the vertices of their convex hull.
 
 F (eq. 3.11): F(r, θ) = 1 if r ≥ h_G(θ), 0 otherwise, G the cells labelled in-plate.
 
@@ -21,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import ConvexHull, QhullError
 
 from ugw_slam.geometry import as_points
 from ugw_slam.mapping.beamforming import BeamformingMap
@@ -55,10 +57,22 @@ def region_extremes(region: NDArray[np.bool_], spec: GridSpec) -> FloatArray:
     return np.stack([xs, np.concatenate([y, y])], axis=1)
 
 
+def hull_vertices(points: FloatArray) -> FloatArray:
+    """The vertices of the convex hull of `points` (M, 2), which have the same support
+    function; all points when there are at most three or they are collinear."""
+    if len(points) < 4:
+        return points
+    try:
+        return points[ConvexHull(points).vertices]
+    except QhullError:
+        return points
+
+
 def region_support(region: NDArray[np.bool_], spec: GridSpec,
                    normals: FloatArray) -> FloatArray:
-    """Support function of the cell centres where `region` is True (eq. 3.11's bound)."""
-    return support_function(region_extremes(region, spec), normals)
+    """Support function of the cell centres where `region` is True (eq. 3.11's bound),
+    evaluated on the hull vertices of the row extremes only."""
+    return support_function(hull_vertices(region_extremes(region, spec)), normals)
 
 
 def mask_f(bmap: BeamformingMap, lower: FloatArray) -> NDArray[np.bool_]:

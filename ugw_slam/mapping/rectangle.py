@@ -74,9 +74,8 @@ def estimate_rectangle(bmap: BeamformingMap, lower: FloatArray | None = None,
     else:
         lo, width = bmap.rho_index(lower), min(bmap.n_env + 1, n_rho)
     win = sliding_window_view(bmap.store, width + 1, axis=1)[rows, lo]  # (n_theta, width + 1)
-    cols = lo[:, None] + np.arange(width + 1)[None, :]
-    if int(lo.max()) + width >= n_rho:
-        win[cols >= n_rho] = -np.inf  # lines outside the mapped region
+    if int(lo.max()) + width >= n_rho:  # lines outside the mapped region
+        win[lo[:, None] + np.arange(width + 1)[None, :] >= n_rho] = -np.inf
     win[:, width] = -np.inf  # sentinel column closing every row's last segment
     if q_steps is None:
         bounds = np.zeros((n_theta, 1), np.intp)
