@@ -6,11 +6,23 @@ heavy machinery (gtsam, Dask, OpenCV) inside `run`, so `ugw --help` stays fast.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import sys
+import os
 
-from ugw_slam.cli.common import add_common_arguments, one_line_usage_errors, run_command
+# One BLAS thread per process: the correlation (eq. 3.1) is a small matrix-vector product
+# and took 7 ms instead of 0.3 ms with two OpenBLAS threads on 2 cores (measured). Set
+# before numpy is imported; a value the user exported wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+
+from ugw_slam.cli.common import (  # noqa: E402
+    add_common_arguments,
+    one_line_usage_errors,
+    run_command,
+)
 
 #: (name, module, one-line help). Each module follows `ugw_slam.cli.common.Subcommand`.
 SUBCOMMANDS: list[tuple[str, str, str]] = [
