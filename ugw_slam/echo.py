@@ -62,13 +62,14 @@ class Correlator:
         Eq. 3.1 is scale-invariant; each record is scaled to unit peak first so that neither
         float32 nor ⟨z, z⟩ can overflow or underflow. A zero record gives zeros.
         """
-        z = np.atleast_2d(np.asarray(signals, dtype=float))
-        peak = np.abs(z).max(axis=1, keepdims=True)
+        z = np.asarray(signals, dtype=float)
+        peak = np.abs(z).max(axis=-1, keepdims=True)
         z = z / np.where(peak > 0.0, peak, 1.0)
-        norm = np.sqrt(np.einsum("ij,ij->i", z, z))[:, None]
-        corr = (z.astype(np.float32) @ self.atoms.T).astype(np.float64)
+        norm = np.sqrt(np.einsum("...i,...i->...", z, z))[..., None]
+        # (n_r, n) @ (n,) is a matrix-vector product for one record, a matrix product for M
+        corr = (self.atoms @ z.astype(np.float32).T).T.astype(np.float64)
         corr /= np.where(norm > 0.0, norm, 1.0)
-        return corr[0] if np.ndim(signals) == 1 else corr
+        return corr
 
 
 def envelope(correlation: FloatArray) -> FloatArray:

@@ -107,33 +107,32 @@ class SensingPipeline:
 
     def process(self, signal: ArrayLike, sampling_rate: float | None = None) -> EchoObservation:
         """z(t) → EchoObservation with z'(r) (eq. 3.1), z(r) (eq. 3.2) and d* or None."""
-        return self.process_batch([self.prepare(signal, sampling_rate)], prepared=True)[0]
+        corr = self.correlator.correlation(self.prepare(signal, sampling_rate))
+        return self._observation(corr, envelope(corr))
 
     def process_batch(self, signals: ArrayLike, sampling_rate: float | None = None, *,
-                      rows: Sequence[int] | None = None,
-                      prepared: bool = False) -> list[EchoObservation]:
+                      rows: Sequence[int] | None = None) -> list[EchoObservation]:
         """`process` for a stack of records (M, n): eq. 3.1 for all records is one matrix
         product and eq. 3.2 one Hilbert transform along r; the detector runs per record.
         A bad record raises SignalError naming its row (`rows[k]`, default k)."""
-        if prepared:
-            z = np.asarray(signals, dtype=float)
-        else:
-            records = []
-            for k, signal in enumerate(signals):
-                try:
-                    records.append(self.prepare(signal, sampling_rate))
-                except SignalError as exc:
-                    row = k if rows is None else rows[k]
-                    raise SignalError(f"measurement {row}: {exc}") from None
-            if not records:
-                return []
-            z = np.stack(records)
-        corr = self.correlator.correlation(z)
+        records = []
+        for k, signal in enumerate(signals):
+            try:
+                records.append(self.prepare(signal, sampling_rate))
+            except SignalError as exc:
+                row = k if rows is None else rows[k]
+                raise SignalError(f"measurement {row}: {exc}") from None
+        if not records:
+            return []
+        corr = self.correlator.correlation(np.stack(records))
         env = envelope(corr)
+        return [self._observation(c, e) for c, e in zip(corr, env, strict=True)]
+
+    def _observation(self, corr: FloatArray, env: FloatArray) -> EchoObservation:
+        """The first echo d* (None below the no-echo floor) with its z'(r) and z(r)."""
         floor = self.noise_floor
-        return [EchoObservation(self.r_grid, c, e,
-                                None if e.max() < floor else self.detector.detect(c, e, floor))
-                for c, e in zip(corr, env, strict=True)]
+        first = None if env.max() < floor else self.detector.detect(corr, env, floor)
+        return EchoObservation(self.r_grid, corr, env, first)
 
 
 def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDetector:
