@@ -11,6 +11,7 @@ import argparse
 from typing import Any
 
 from ugw_slam.backends import BACKENDS
+from ugw_slam.cli.common import plate_overrides
 from ugw_slam.errors import GeometryError
 from ugw_slam.geometry import parse_plate_spec
 
@@ -56,9 +57,7 @@ def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """Dotted config overrides for the world flags that were given."""
     out: dict[str, Any] = {}
     if args.plate is not None:
-        w, h, angle, x0, y0 = args.plate
-        out.update({"plate.width": w, "plate.height": h, "plate.angle_deg": angle,
-                    "plate.x0": x0, "plate.y0": y0})
+        out.update(plate_overrides(args.plate))
     if args.start is not None:
         out.update({"explorer.start_x": args.start[0], "explorer.start_y": args.start[1]})
     if args.grid is not None:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ugw_slam.config import Config
 from ugw_slam.errors import UgwError
+from ugw_slam.geometry import parse_plate_spec
 
 
 class Subcommand(Protocol):
@@ -54,6 +55,13 @@ def one_line_usage_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentP
         parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
     parser.error = error  # type: ignore[method-assign]
     return parser
+
+
+def plate_overrides(spec: str | tuple[float, float, float, float, float]) -> dict[str, Any]:
+    """Dotted config overrides for a plate 'WxH[:angle_deg[:x0,y0]]' (or its parsed tuple)."""
+    w, h, angle, x0, y0 = parse_plate_spec(spec) if isinstance(spec, str) else spec
+    return {"plate.width": w, "plate.height": h, "plate.angle_deg": angle,
+            "plate.x0": x0, "plate.y0": y0}
 
 
 def resolve_config(args: argparse.Namespace,

@@ -8,10 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from ugw_slam.cli.common import write_json
+from ugw_slam.cli.common import plate_overrides, write_json
 from ugw_slam.config import Config
 from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import parse_plate_spec
 
 NAME = "echo"
 HELP = "simulate one pulse-echo record, detect the first echo, plot it like Fig. 3.9"
@@ -44,9 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if args.plate is not None:
-        w, h, angle, x0, y0 = parse_plate_spec(args.plate)
-        out.update({"plate.width": w, "plate.height": h, "plate.angle_deg": angle,
-                    "plate.x0": x0, "plate.y0": y0})
+        out.update(plate_overrides(args.plate))
     if args.detector is not None:
         out["sensing.detector"] = args.detector
     if args.fs is not None:

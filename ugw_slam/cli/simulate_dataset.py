@@ -7,10 +7,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ugw_slam.cli.common import write_json
+from ugw_slam.cli.common import plate_overrides, write_json
 from ugw_slam.config import Config
 from ugw_slam.errors import UgwError
-from ugw_slam.geometry import parse_plate_spec
 
 NAME = "simulate-dataset"
 HELP = ("write a simulated format-v1 dataset (lawn-mower or exploration path) with tracker "
@@ -59,9 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if args.plate is not None:
-        w, h, angle, x0, y0 = parse_plate_spec(args.plate)
-        out.update({"plate.width": w, "plate.height": h, "plate.angle_deg": angle,
-                    "plate.x0": x0, "plate.y0": y0})
+        out.update(plate_overrides(args.plate))
     if args.fs is not None:
         out["signal.sampling_rate"] = args.fs
     if args.snr is not None:
