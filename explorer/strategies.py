@@ -68,22 +68,24 @@ class ProposedStrategy:
     name: str = "proposed"
     multi_step: bool = True
 
+    def plate(self, context: PlanningContext) -> Plate | None:
+        """The plate M whose nearest-edge distances size the expected view (eq. 3.13)."""
+        return context.plate_estimate
+
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
-        return argmax_random_tie(utilities(context, context.plate_estimate, self.alpha), rng)
+        return argmax_random_tie(utilities(context, self.plate(context), self.alpha), rng)
 
 
 @dataclass
-class PriorStrategy:
+class PriorStrategy(ProposedStrategy):
     """The proposed utility with the true plate in place of M̂ (simulation only)."""
 
-    alpha: float = 0.7
     name: str = "prior"
-    multi_step: bool = True
 
-    def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
+    def plate(self, context: PlanningContext) -> Plate | None:
         if context.plate_true is None:
             raise ConfigError("explorer.strategy = 'prior' needs the true plate (simulation)")
-        return argmax_random_tie(utilities(context, context.plate_true, self.alpha), rng)
+        return context.plate_true
 
 
 @dataclass
