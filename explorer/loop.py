@@ -19,7 +19,8 @@ valid frontier points, the motion layer plans a safe sensor path and the robot d
   `unreachable_frontiers` counts the points valid by the radius criterion but not
   approachable or set aside when the run stopped. A sensor that has left the true
   plate (a failure of the safety layer, e.g. after a wrong first echo) ends the run with
-  "sensor_off_plate" instead of a measurement.
+  "sensor_off_plate" instead of a measurement. An acquisition that still fails
+  (HardwareError) after ACQUISITION_RETRIES more attempts ends it with "acquisition_fault".
 
 All geometry is in the world frame; the start is given in the plate frame. Distances are
 sensor path lengths. The result is a deterministic function of the configuration.
@@ -64,7 +65,7 @@ from ugw_slam.backends import make_backend
 from ugw_slam.backends.base import PlateStability
 from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajectory_moved
 from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError
+from ugw_slam.errors import ConfigError, HardwareError
 from ugw_slam.geometry import Plate, plate_to_world, rotation, sensor_position
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.observation import EchoObservation
@@ -75,6 +76,9 @@ STOP_NO_VALID = "no_valid_frontier"
 STOP_MAX_DISTANCE = "max_distance"
 STOP_OFF_PLATE = "sensor_off_plate"
 STOP_OFF_GRID = "estimate_off_grid"
+STOP_ACQUISITION = "acquisition_fault"
+#: a failed acquisition (HardwareError) is tried again this many times before the run stops
+ACQUISITION_RETRIES = 3
 #: the backend's odometry heading std per step is this many times the simulated one: the
 #: simulated heading error is a per-run bias (correlated over the run), which independent
 #: per-step factors with the nominal std would trust far too much
@@ -264,6 +268,7 @@ class ExplorationRun:
         self.margin = safety_margin(config)
         self._safe: NDArray[np.bool_] | None = None
         self.unreachable = 0
+        self.acquisition_faults: list[str] = []
         self.slam = config.backend.kind != "ground-truth"
         if self.slam:
             self._init_slam()
@@ -298,14 +303,16 @@ class ExplorationRun:
         true_xy = self.robot.sensor_xy
         if not self.plate.contains(true_xy[None, :])[0]:
             return STOP_OFF_PLATE
-        signal = self.simulator.measure(true_xy, self.sim_rng)
+        signal = self._acquire_with_retries(true_xy)
+        if signal is None:
+            return STOP_ACQUISITION
         raw = self.pipeline.process(signal)
         if self.slam:
             pose_est = self._estimate_pose(raw.first_echo)
             if not self.spec.contains(self.sensor_est[None, :])[0]:
                 return STOP_OFF_GRID
         else:
-            self.sensor_est = self.pose_source.sensor_xy(self.pose_rng)
+            self.sensor_est = self.tracked_sensor()
         obs = self.gate(raw)
         self.mapper.update(self.sensor_est, obs)
         self.clearance.update(self.sensor_est, obs.first_echo)
@@ -328,6 +335,25 @@ class ExplorationRun:
         if self.observer is not None:
             self.observer(st)
         return ""
+
+    def acquire(self, true_xy: FloatArray) -> FloatArray:
+        """One received record z(t) with the sensor at `true_xy` (the simulator here; the
+        live loop's acquisition adapter there). May raise HardwareError (a DAQ fault)."""
+        return self.simulator.measure(true_xy, self.sim_rng)
+
+    def tracked_sensor(self) -> FloatArray:
+        """The sensor position the external tracker reports (ground-truth mode)."""
+        return self.pose_source.sensor_xy(self.pose_rng)
+
+    def _acquire_with_retries(self, true_xy: FloatArray) -> FloatArray | None:
+        """`acquire`, retried up to ACQUISITION_RETRIES times on HardwareError (a DAQ
+        timeout or fault); None when every attempt failed (the run then stops safely)."""
+        for attempt in range(ACQUISITION_RETRIES + 1):
+            try:
+                return self.acquire(true_xy)
+            except HardwareError as exc:
+                self.acquisition_faults.append(f"attempt {attempt + 1}: {exc}")
+        return None
 
     # -- SLAM mode --------------------------------------------------------------------
     def _estimate_pose(self, first_echo: float | None) -> FloatArray:
@@ -509,12 +535,11 @@ class ExplorationRun:
         ex = self.config.explorer
         bar = tqdm(total=ex.max_distance, unit="m", disable=not progress, leave=False,
                    bar_format="{desc} {n:.2f}/{total:.0f} m [{elapsed}] {postfix}")
-        self.measure()
+        stopped = self.measure()
         for _ in range(ex.bootstrap_measurements - 1):
-            if self.mapper.in_plate.any():
+            if stopped or self.mapper.in_plate.any():
                 break
-            self.measure()
-        stopped = ""
+            stopped = self.measure()
         need_plan, goal, waypoints, since_plan = True, None, [], 0.0
         while not stopped:
             if self.travelled >= ex.max_distance - 1e-9:
