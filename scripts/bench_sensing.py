@@ -3,7 +3,9 @@
 detect_ms covers validation, crosstalk window, correlation (eq. 3.1), envelope (eq. 3.2)
 and first-echo detection at the default r grid. Prints one JSON line:
 {"simulate_ms", "detect_ms": {name: ms}, "default_detector", ...}; the *_cpu_ms fields
-are the same medians in thread CPU time, which a busy shared machine inflates less.
+are the same medians in thread CPU time, which a busy shared machine inflates less;
+stage_ms splits detect_ms into prepare (validation, clipping check, window), correlation,
+envelope and each detector; load_1min is the machine's load average when it finished.
 
     python scripts/bench_sensing.py [--repeats 300] [--fs 500e3]
 """
@@ -24,6 +26,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ugw_slam.config import Config  # noqa: E402
+from ugw_slam.echo import envelope  # noqa: E402
 from ugw_slam.sensing import DETECTORS, SensingPipeline  # noqa: E402
 from ugw_slam.simulator import PulseEchoSimulator  # noqa: E402
 
@@ -62,13 +65,24 @@ def main(argv: list[str] | None = None) -> int:
         detect_cpu_ms[name] = _median_ms(pipe.process, signals, time.thread_time)
     simulate_cpu_ms = _median_ms(lambda p: sim.measure(p, rng), list(xy), time.thread_time)
     pipe = pipes[config.sensing.detector]
+    prepared = [pipe.prepare(z) for z in signals]
+    corrs = [pipe.correlator.correlation(z) for z in prepared]
+    envs = [envelope(c) for c in corrs]
+    stage_ms = {"prepare": _median_ms(pipe.prepare, signals),
+                "correlation": _median_ms(pipe.correlator.correlation, prepared),
+                "envelope": _median_ms(envelope, corrs)}
+    for name, p in pipes.items():
+        stage_ms[f"detect_{name}"] = _median_ms(
+            lambda k, p=p: p.detector.detect(corrs[k], envs[k], p.noise_floor),
+            list(range(len(signals))))
     print(json.dumps({"simulate_ms": simulate_ms, "detect_ms": detect_ms,
                       "default_detector": config.sensing.detector,
                       "simulate_cpu_ms": simulate_cpu_ms, "detect_cpu_ms": detect_cpu_ms,
                       "sampling_rate": config.signal.sampling_rate,
                       "n_samples": pipe.n_samples, "r_points": len(pipe.r_grid),
                       "r_step_m": float(pipe.r_grid[1] - pipe.r_grid[0]),
-                      "r_max_m": float(pipe.r_grid[-1])}))
+                      "r_max_m": float(pipe.r_grid[-1]), "stage_ms": stage_ms,
+                      "load_1min": os.getloadavg()[0]}))
     return 0
 
 

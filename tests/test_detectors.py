@@ -14,6 +14,7 @@ from scipy.signal import find_peaks, peak_prominences
 
 from ugw_slam.config import Config
 from ugw_slam.detectors import ProminenceDetector, PursuitDetector, _percentile
+from ugw_slam.echo import Correlator
 from ugw_slam.errors import ConfigError
 from ugw_slam.sensing import SensingPipeline
 from ugw_slam.simulator import PulseEchoSimulator
@@ -107,3 +108,41 @@ def test_default_detector_tolerates_model_mismatch(overrides: dict) -> None:
                                                      positions=60, seed=5)}
     assert rows["pursuit"]["median_abs_error_m"] <= 0.015
     assert rows["pursuit"]["share_within_3cm"] >= 0.95
+
+
+@pytest.mark.parametrize("scale", [1e-180, 1e-3, 1.0, 1e5, 1e180])
+def test_fast_correlation_equals_float64_eq_3_1(scale: float) -> None:
+    """The float32 unit-norm product is eq. 3.1 in float64 to 1e-6, at any signal scale,
+    for one record and for a stack; a zero record gives zeros."""
+    pipe = SensingPipeline.from_config(Config())
+    sim = PulseEchoSimulator.from_config(Config())
+    rng = np.random.default_rng(7)
+    records = np.stack([pipe.prepare(sim.measure(xy, rng))
+                        for xy in [(0.3, 0.4), (0.85, 0.5), (1.4, 0.2)]])
+    atoms = pipe.correlator.atoms.astype(np.float64)
+    reference = records @ atoms.T / np.linalg.norm(records, axis=1, keepdims=True)
+    stack = pipe.correlator.correlation(scale * records)
+    np.testing.assert_allclose(stack, reference, rtol=0.0, atol=1e-6)
+    for z, ref in zip(records, reference, strict=True):
+        np.testing.assert_allclose(pipe.correlator.correlation(scale * z), ref, rtol=0.0,
+                                   atol=1e-6)
+    assert not np.any(pipe.correlator.correlation(np.zeros(pipe.n_samples)))
+    assert not np.any(pipe.correlator.correlation(np.zeros((2, pipe.n_samples))))
+
+
+def test_skipping_the_blanked_samples_is_exact() -> None:
+    """Records zeroed by the crosstalk window skip those dictionary columns; a record that
+    is not zero there (a raw record) still correlates with the whole dictionary."""
+    pipe = SensingPipeline.from_config(Config())
+    blank = pipe.correlator.blank
+    assert blank == int(np.flatnonzero(pipe.window > 0.0)[0]) > 0
+    whole = Correlator(pipe.r_grid, pipe.correlator.atoms)
+    raw = PulseEchoSimulator.from_config(Config()).measure([0.4, 0.3], np.random.default_rng(3))
+    assert np.any(raw[:blank])
+    for z in (pipe.prepare(raw), raw):
+        np.testing.assert_allclose(pipe.correlator.correlation(z), whole.correlation(z),
+                                   rtol=0.0, atol=1e-6)
+    np.testing.assert_allclose(pipe.correlator.correlation(np.stack([raw, raw])),
+                               whole.correlation(np.stack([raw, raw])), rtol=0.0, atol=1e-6)
+    with pytest.raises(ConfigError, match="blank"):
+        Correlator(pipe.r_grid, pipe.correlator.atoms, blank=pipe.n_samples)

@@ -49,10 +49,10 @@ def refine_peak(r_grid: FloatArray, values: FloatArray, i: int) -> float:
     """Sub-grid position of the peak at index i by a parabola through i−1, i, i+1."""
     if i <= 0 or i >= len(values) - 1:
         return float(r_grid[i])
-    a, b, c = values[i - 1], values[i], values[i + 1]
+    a, b, c = values[i - 1:i + 2].tolist()
     den = a - 2.0 * b + c
-    shift = 0.5 * (a - c) / den if den < 0.0 else 0.0
-    return float(r_grid[i] + np.clip(shift, -0.5, 0.5) * (r_grid[1] - r_grid[0]))
+    shift = min(max(0.5 * (a - c) / den, -0.5), 0.5) if den < 0.0 else 0.0
+    return float(r_grid[i]) + shift * float(r_grid[1] - r_grid[0])
 
 
 def _percentile(values: FloatArray, k: float) -> float:

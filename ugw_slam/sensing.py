@@ -69,10 +69,11 @@ class SensingPipeline:
         key = (cfg.material, cfg.plate.thickness, cfg.signal, cfg.sensing, name)
         if key not in _PIPELINES:
             model = PropagationModel.from_config(cfg)
-            correlator = _correlator(cfg, model)
             s = cfg.sensing
             window = crosstalk_window(model.n_samples, model.sampling_rate,
                                       s.crosstalk_window_start, s.crosstalk_window_end)
+            blank = int(np.argmax(window > 0.0))       # leading samples the window zeroes
+            correlator = _correlator(cfg, model, blank)
             _PIPELINES[key] = cls(model, correlator, window,
                                   make_detector(name, cfg, correlator), s.no_echo_sigma)
         return _PIPELINES[key]
@@ -95,15 +96,16 @@ class SensingPipeline:
                               f"record ({self.n_samples / self.sampling_rate:g} s)")
         #: `no_echo_sigma` × the std of z'(r) for white noise after the window.
         self.noise_floor = self.no_echo_sigma / float(np.sqrt(np.sum(self.window**2)))
-        self._full = self.window >= 1.0
+        # Samples the window passes unchanged (a tail slice for a crosstalk window).
+        full = np.flatnonzero(self.window >= 1.0)
+        contiguous = full.size > 0 and full[-1] - full[0] + 1 == full.size
+        self._full = slice(int(full[0]), int(full[-1]) + 1) if contiguous else full
 
     def prepare(self, signal: ArrayLike, sampling_rate: float | None = None) -> FloatArray:
         """Validated, windowed record of `n_samples` (raises SignalError, see module doc)."""
         z = _validated(signal, self.n_samples, self.sampling_rate, sampling_rate)
-        windowed = z * self.window
-        if self._full.any():
-            _check_clipping(z[self._full])
-        return windowed
+        _check_clipping(z[self._full])
+        return z * self.window
 
     def process(self, signal: ArrayLike, sampling_rate: float | None = None) -> EchoObservation:
         """z(t) → EchoObservation with z'(r) (eq. 3.1), z(r) (eq. 3.2) and d* or None."""
@@ -151,13 +153,13 @@ _PIPELINES: dict[tuple, SensingPipeline] = {}
 _CORRELATORS: dict[tuple, Correlator] = {}
 
 
-def _correlator(cfg: Config, model: PropagationModel) -> Correlator:
+def _correlator(cfg: Config, model: PropagationModel, blank: int) -> Correlator:
     s = cfg.sensing
     key = (cfg.material, cfg.plate.thickness, cfg.signal, s.a0_weight, s.s0_weight,
-           s.r_max, s.r_step, s.r_oversample)
+           s.r_max, s.r_step, s.r_oversample, blank)
     if key not in _CORRELATORS:
         r = r_grid_from_config(cfg)
-        _CORRELATORS[key] = Correlator(r, model.dictionary(r))
+        _CORRELATORS[key] = Correlator(r, model.dictionary(r), blank)
     return _CORRELATORS[key]
 
 
@@ -180,22 +182,29 @@ def _validated(signal: ArrayLike, n_samples: int, fs: float,
     if z.size == 0:
         raise SignalError("signal: empty record")
     z = z.astype(np.float64, copy=False)
-    bad = np.flatnonzero(~np.isfinite(z))
-    if bad.size:
-        raise SignalError(f"signal: NaN or inf at sample {int(bad[0])}")
+    lo, hi = z.min(), z.max()           # NaN propagates into both, ±inf shows in one
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        bad = int(np.flatnonzero(~np.isfinite(z))[0])
+        raise SignalError(f"signal: NaN or inf at sample {bad}")
     if z.size < n_samples:
         raise SignalError(f"signal: too short, {z.size} samples but one record is {n_samples} "
                           f"(record_duration × {fs:g} Hz; wrong sampling rate?)")
-    z = z[:n_samples]
-    if z.min() == z.max():
+    if z.size > n_samples:
+        z = z[:n_samples]
+        lo, hi = z.min(), z.max()
+    if lo == hi:
         raise SignalError(f"signal: constant record (every sample = {z[0]:g})")
     return z
 
 
 def _check_clipping(z: FloatArray) -> None:
     """Clipped: ≥ CLIP_COUNT samples exactly at the largest magnitude, two of them adjacent."""
+    if z.size == 0:
+        return
     mag = np.abs(z)
-    at_rail = mag >= mag.max() * (1.0 - 1e-9)
-    if mag.max() > 0.0 and at_rail.sum() >= CLIP_COUNT and np.any(at_rail[1:] & at_rail[:-1]):
-        raise SignalError(f"signal: clipped ({int(at_rail.sum())} samples at "
-                          f"|z| = {mag.max():g}, some consecutive)")
+    rail = mag.max()
+    at_rail = mag >= rail * (1.0 - 1e-9)
+    count = np.count_nonzero(at_rail)
+    if rail > 0.0 and count >= CLIP_COUNT and np.any(at_rail[1:] & at_rail[:-1]):
+        raise SignalError(f"signal: clipped ({count} samples at |z| = {rail:g}, "
+                          "some consecutive)")
