@@ -4,7 +4,9 @@ A synthetic drive (CCW loops in the default plate, 5 %·ℓ / 2°/m odometry noi
 echo per measurement) is fed to FactorGraphBackend; after `--warmup` measurements the next
 `--measure` calls of `add()` (odometry factor + echo factor + iSAM2 update + association)
 are timed (wall clock, and the thread's CPU time, which other load on the machine does not
-inflate). Target: median ≤ 5 ms.
+inflate). Target: median ≤ 5 ms. The odometry factors are the biased CustomFactors of the
+backend (backend.odometry_bias); `--no-odometry-bias` times built-in BetweenFactorPose2s.
+The max comes from updates in which iSAM2 relinearises many odometry factors at once.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=1000, help="poses before timing")
     ap.add_argument("--measure", type=int, default=200, help="timed updates")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-odometry-bias", action="store_true",
+                    help="BetweenFactorPose2 odometry without the bias variable")
     args = ap.parse_args()
-    cfg = BackendConfig()
+    cfg = BackendConfig(odometry_bias=not args.no_odometry_bias)
     n = args.warmup + args.measure
     plate, drive = loop_drive(cfg, np.random.default_rng(args.seed), loops=n // 120 + 1)
     perturb = np.array([np.deg2rad(1.0), 0.02, -0.03, 0.03, -0.02])
@@ -53,7 +57,8 @@ def main() -> None:
                       "poses_readout_ms": round(poses_ms, 3),
                       "relinearize_threshold": cfg.relinearize_threshold,
                       "relinearize_skip": cfg.relinearize_skip,
-                      "relinearize_plate_theta_deg": cfg.relinearize_plate_theta_deg}))
+                      "relinearize_plate_theta_deg": cfg.relinearize_plate_theta_deg,
+                      "odometry_bias": cfg.odometry_bias}))
 
 
 if __name__ == "__main__":

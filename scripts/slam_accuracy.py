@@ -10,8 +10,11 @@ Per backend: {"backend", "outlier_rate", "ate_rmse_m", "max_corner_error_m", "co
 error, the smallest coverage and the smallest true edge distance). ate_rmse_m and
 max_corner_error_m are in the world frame (the targets); "..._aligned" after the SE(2)
 alignment of the estimated onto the true trajectory. A run without a plate estimate counts
-as an infinite corner error. `--outlier-rate 0.1` replaces 10 % of the echoes by outliers
-(simulation.outlier_rate). Runs go to a process pool (one BLAS thread per worker).
+as an infinite corner error; a run that raises a UgwError counts as failed (worst numbers,
+the message in stopped_because). `--outliers 0.1` replaces 10 % of the detected first echoes
+by outliers uniform in OUTLIER_RANGE (seeded per run; the loop's echo gate and the backend
+see them like any echo); `--outlier-rate` instead asks the simulator for spurious echoes in
+the signal (simulation.outlier_rate). Runs go to a process pool (one BLAS thread per worker).
 Targets for factor-graph: ATE ≤ 2 cm, corner error ≤ 2 cm, coverage ≥ 0.8, no run below
 5 cm from a true edge.
 """
@@ -19,6 +22,7 @@ Targets for factor-graph: ATE ≤ 2 cm, corner error ≤ 2 cm, coverage ≥ 0.8,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -29,21 +33,50 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 BACKENDS = ("dead-reckoning", "factor-graph", "ekf")
+#: range [m] of the uniform first-echo outliers of `--outliers`
+OUTLIER_RANGE = (0.1, 1.5)
+
+
+class OutlierPipeline:
+    """The sensing pipeline with a share `rate` of its first echoes (where one was detected)
+    replaced by a uniform draw from OUTLIER_RANGE."""
+
+    def __init__(self, pipeline, rate: float, rng: np.random.Generator) -> None:
+        self.pipeline, self.rate, self.rng = pipeline, rate, rng
+        self.replaced = 0
+
+    def process(self, signal):
+        obs = self.pipeline.process(signal)
+        if obs.first_echo is not None and self.rng.random() < self.rate:
+            self.replaced += 1
+            return dataclasses.replace(obs, first_echo=float(self.rng.uniform(*OUTLIER_RANGE)))
+        return obs
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def one_run(job: tuple[str, int, float, float]) -> dict:
+def one_run(job: tuple[str, int, float, float, float]) -> dict:
     """One exploration; the numbers of its result.json that the summary needs."""
-    from explorer.loop import run_exploration
+    from explorer.loop import ExplorationRun
     from ugw_slam.config import Config
+    from ugw_slam.errors import UgwError
 
-    backend, seed, outlier_rate, max_distance = job
+    backend, seed, outlier_rate, outliers, max_distance = job
     cfg = Config().replace(**{"backend.kind": backend, "seed": seed,
                               "simulation.outlier_rate": outlier_rate,
                               "explorer.max_distance": max_distance})
     t0 = time.perf_counter()
-    data = run_exploration(cfg).to_json()
     inf = float("inf")
+    replaced = 0
+    try:
+        run = ExplorationRun(cfg, None, None)
+        if outliers > 0:
+            run.pipeline = OutlierPipeline(run.pipeline, outliers,
+                                           np.random.default_rng([seed, 0x0071]))
+        data = run.run(False).to_json()
+        replaced = run.pipeline.replaced if outliers > 0 else 0
+    except UgwError as exc:  # counted as a failed run (worst numbers), named in stopped_because
+        data = {"coverage": 0.0, "min_edge_distance_m": -inf, "distance_m": 0.0,
+                "stopped_because": f"error: {exc}"}
     return {"backend": backend, "seed": seed,
             "ate_rmse_m": data.get("ate_rmse_m", inf),
             "ate_rmse_aligned_m": data.get("ate_rmse_aligned_m", inf),
@@ -51,6 +84,7 @@ def one_run(job: tuple[str, int, float, float]) -> dict:
             "max_corner_error_aligned_m": data.get("max_corner_error_aligned_m") or inf,
             "coverage": data["coverage"], "min_edge_distance_m": data["min_edge_distance_m"],
             "stopped_because": data["stopped_because"], "distance_m": data["distance_m"],
+            "outliers_injected": replaced, "steps": data.get("steps", 0),
             "wall_s": time.perf_counter() - t0}
 
 
@@ -60,12 +94,16 @@ def _stat(values: list[float], worst_is_min: bool = False) -> dict[str, float]:
     return {"mean": round(float(np.mean(v)), 4), "worst": round(float(worst), 4)}
 
 
-def summary(backend: str, runs: list[dict], outlier_rate: float) -> dict:
+def summary(backend: str, runs: list[dict], outlier_rate: float, outliers: float) -> dict:
     """The JSON line of one backend."""
     stops: dict[str, int] = {}
     for r in runs:
         stops[r["stopped_because"]] = stops.get(r["stopped_because"], 0) + 1
-    return {"backend": backend, "outlier_rate": outlier_rate, "runs": len(runs),
+    injected = sum(r["outliers_injected"] for r in runs)
+    return {"backend": backend, "outlier_rate": outlier_rate, "outliers": outliers,
+            "outliers_injected_share": round(injected / max(1, sum(r["steps"] for r in runs)),
+                                             4),
+            "runs": len(runs),
             "ate_rmse_m": _stat([r["ate_rmse_m"] for r in runs]),
             "max_corner_error_m": _stat([r["max_corner_error_m"] for r in runs]),
             "coverage": _stat([r["coverage"] for r in runs], worst_is_min=True),
@@ -85,7 +123,9 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--outlier-rate", type=float, default=0.0,
-                    help="share of echoes replaced by outliers (simulation.outlier_rate)")
+                    help="share of records with a spurious echo (simulation.outlier_rate)")
+    ap.add_argument("--outliers", type=float, default=0.0,
+                    help="share of detected first echoes replaced by uniform(0.1, 1.5) m")
     ap.add_argument("--backends", default=",".join(BACKENDS),
                     help="comma-separated subset of " + ", ".join(BACKENDS))
     ap.add_argument("--max-distance", type=float, default=30.0,
@@ -96,9 +136,10 @@ def main() -> None:
     args = ap.parse_args()
     backends = [b for b in args.backends.split(",") if b]
     unknown = sorted(set(backends) - set(BACKENDS))
-    if unknown or args.runs < 1 or args.workers < 1:
-        ap.error(f"need runs ≥ 1, workers ≥ 1 and backends from {BACKENDS}; got {unknown}")
-    jobs = [(b, args.seed + k, args.outlier_rate, args.max_distance)
+    if unknown or args.runs < 1 or args.workers < 1 or not 0.0 <= args.outliers <= 1.0:
+        ap.error(f"need runs ≥ 1, workers ≥ 1, 0 ≤ outliers ≤ 1 and backends from {BACKENDS}; "
+                 f"got {unknown}")
+    jobs = [(b, args.seed + k, args.outlier_rate, args.outliers, args.max_distance)
             for b in backends for k in range(args.runs)]
     for k in SINGLE_THREAD_ENV:
         os.environ.setdefault(k, "1")  # inherited by the spawned workers
@@ -110,7 +151,7 @@ def main() -> None:
             print(json.dumps(r), file=sys.stderr)
     for b in backends:
         print(json.dumps(summary(b, [r for r in results if r["backend"] == b],
-                                 args.outlier_rate)), flush=True)
+                                 args.outlier_rate, args.outliers)), flush=True)
 
 
 if __name__ == "__main__":

@@ -76,6 +76,22 @@ def test_association_nearest_edge_and_gate() -> None:
         make_backend(Config(), (0.0, 0.0), "dead-reckoning")
 
 
+def test_association_of_a_missed_nearest_echo() -> None:
+    """Sensor on the mid-line: bottom and top are 0.5 m away and their echoes can cancel, so
+    the detector reports the left edge (1.2 m, assumed sensor at x = 1.2). With a wide gate
+    on the nearest edge the echo would drag it 0.7 m out; `missed_gate` gives it to the edge
+    that explains it. An echo shorter than the prediction stays with the nearest edge."""
+    m = np.array([0.0, 1.7, 1.0, 0.0, 0.0])
+    s = (1.2, 0.49)  # nearest: bottom (k = 3, 0.49), then top (0.51), right 0.5, left 1.2
+    gates = np.array([0.15, 1.65, 0.15, 1.65])
+    assert associate(s, m, np.array([1.19]), gates, False) == [(3, 1.19)]
+    assert associate(s, m, np.array([1.19]), gates, False, 0.05) == [(2, 1.19)]
+    assert associate(s, m, np.array([0.2]), gates, False, 0.05) == [(3, 0.2)]
+    # nothing explains it within missed_gate: the nearest edge's gate decides
+    assert associate(s, m, np.array([0.9]), gates, False, 0.05) == [(3, 0.9)]
+    assert associate(s, m, np.array([0.9]), 0.15, False, 0.05) == []
+
+
 def test_plate_stability_gate() -> None:
     from ugw_slam.backends.base import PlateStability
     gate = PlateStability.from_config(BackendConfig(plate_stable_tolerance=0.01,

@@ -1,19 +1,29 @@
-"""Echo-range factor: analytic Jacobians against gtsam's numerical derivative, shape checks."""
+"""Echo-range and biased odometry factors: analytic Jacobians against gtsam's numerical
+derivative, residual values, shape checks."""
 
 from __future__ import annotations
 
 import gtsam
 import numpy as np
 import pytest
-from gtsam.utils.numerical_derivative import numericalDerivative21, numericalDerivative22
+from gtsam.utils.numerical_derivative import (
+    numericalDerivative21,
+    numericalDerivative22,
+    numericalDerivative31,
+    numericalDerivative32,
+    numericalDerivative33,
+)
 
 from ugw_slam.backends.echo_model import (
+    between,
+    compose,
     echo_range,
     rectangle_params,
     rectangle_plate,
     sensor_edge_distances,
 )
-from ugw_slam.backends.factors import checked, echo_range_factor
+from ugw_slam.backends.factors import biased_odometry_factor, checked, echo_range_factor
+from ugw_slam.backends.odometry_model import biased_odometry_error, correct_increment
 from ugw_slam.errors import GeometryError
 from ugw_slam.geometry import Plate, line_distance, sensor_position
 
@@ -120,3 +130,50 @@ def test_wrong_jacobian_shape_raises_instead_of_crashing() -> None:
 def test_bad_edge_index_raises() -> None:
     with pytest.raises(GeometryError, match="edge must be 0..3"):
         echo_range_factor(X, L, 0.2, 4, (0.0, 0.0), UNIT)
+
+
+X2, B = gtsam.symbol("x", 8), gtsam.symbol("b", 0)
+
+
+def _odometry_values(a: gtsam.Pose2, b: gtsam.Pose2, bias: np.ndarray) -> gtsam.Values:
+    v = gtsam.Values()
+    v.insert(X, a)
+    v.insert(X2, b)
+    v.insert(B, bias)
+    return v
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_biased_odometry_jacobians_match_numerical_derivative(seed: int) -> None:
+    rng = np.random.default_rng(200 + seed)
+    a = gtsam.Pose2(*rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi))
+    b = gtsam.Pose2(*rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi))
+    bias = np.array([rng.normal(0, 0.05), rng.normal(0, 0.05)])
+    factor = biased_odometry_factor(X, X2, B, rng.normal(0, 0.3, 3),
+                                    gtsam.noiseModel.Isotropic.Sigma(3, 1.0))
+
+    def h(p: gtsam.Pose2, q: gtsam.Pose2, bb: np.ndarray) -> np.ndarray:
+        return factor.unwhitenedError(_odometry_values(p, q, bb))
+
+    numeric = np.hstack([numericalDerivative31(h, a, b, bias, 1e-6),
+                         numericalDerivative32(h, a, b, bias, 1e-6),
+                         numericalDerivative33(h, a, b, bias, 1e-6)])
+    jacobian, _ = factor.linearize(_odometry_values(a, b, bias)).jacobian()
+    assert jacobian.shape == (3, 8)  # columns x_{i−1} (3), x_i (3), bias (2)
+    np.testing.assert_allclose(jacobian, numeric, atol=1e-7)
+
+
+def test_biased_odometry_error_is_zero_for_the_biased_report() -> None:
+    """û = ((1 + s)·u_t, u_ψ + ω·ℓ̂) of the true increment u gives e = 0; the corrected
+    increment inverts the report."""
+    a, b = np.array([0.3, -0.2, 2.9]), np.array([0.5, 0.1, -3.0])
+    u = between(a, b)
+    bias = np.array([0.04, np.deg2rad(3.0)])
+    measured = np.array([1.04 * u[0], 1.04 * u[1], 0.0])
+    measured[2] = u[2] + bias[1] * np.hypot(*measured[:2])
+    e, *_ = biased_odometry_error(a, b, bias, measured)
+    np.testing.assert_allclose(e, 0.0, atol=1e-12)
+    np.testing.assert_allclose(compose(a, correct_increment(measured, bias)), b, atol=1e-12)
+    e0, *_ = biased_odometry_error(a, b, np.zeros(2), measured)  # unexplained by zero bias
+    np.testing.assert_allclose(e0, [-0.04 * u[0], -0.04 * u[1], -bias[1] * 1.04 * np.hypot(
+        *u[:2])], atol=1e-12)

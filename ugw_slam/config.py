@@ -195,6 +195,27 @@ class ExplorerConfig(_Section):
                                     doc="grid value above which a cell is known outside")
     bootstrap_measurements: int = _num(3, 1, 100,
                                        doc="measurements at the start until a cell is in-plate")
+    pose_jump_tolerance: float = _num(0.04, 0.0, 10.0, lo_open=True,
+                                      doc="reject a tracker position farther than the travel "
+                                          "since the last accepted one plus this [m]")
+    max_pose_losses: int = _num(5, 1, 100_000,
+                                doc="consecutive measurements without an accepted tracker "
+                                    "pose before the run stops (tracker_lost)")
+    max_lost_records: int = _num(5, 1, 100_000,
+                                 doc="consecutive unprocessable records before the run stops "
+                                     "(signal_lost)")
+    max_rejected_echoes: int = _num(5, 1, 100_000,
+                                    doc="consecutive rejected first echoes before the run "
+                                        "stops (inconsistent_estimate)")
+    consistency_window: int = _num(20, 1, 100_000,
+                                   doc="measurements over which rejected echoes and pose jumps "
+                                       "are counted")
+    max_rejected_echo_share: float = _num(0.75, 0.0, 1.0, lo_open=True,
+                                          doc="share of rejected echoes in the window above "
+                                              "which the run stops (inconsistent_estimate)")
+    max_pose_jump_share: float = _num(0.5, 0.0, 1.0, lo_open=True,
+                                      doc="share of rejected pose jumps in the window above "
+                                          "which the run stops (inconsistent_estimate)")
 
 
 @dataclass(frozen=True)
@@ -223,7 +244,10 @@ class BackendConfig(_Section):
                                              doc="std per metre travelled, share [-]")
     odometry_rotation_noise_deg_per_m: float = _num(2.0, 0.0, 90.0, doc="[deg/m]")
     echo_range_sigma: float = _num(0.01, 0.0, 1.0, lo_open=True, doc="echo range std [m]")
-    huber_k: float = _num(1.345, 0.0, 100.0, lo_open=True, doc="Huber threshold [σ]")
+    huber_k: float = _num(1.345, 0.0, 100.0, lo_open=True,
+                          doc="threshold k of the robust kernel (Huber or Cauchy) [σ]")
+    robust_kernel: str = _choice("cauchy", ("huber", "cauchy"),
+                                 doc="M-estimator of the echo-range factors (k = huber_k)")
     odometry_turn_noise: float = _num(0.01, 0.0, 1.0,
                                       doc="yaw std per radian turned, share [-]")
     odometry_min_sigma: float = _num(1e-4, 0.0, 1.0, lo_open=True,
@@ -245,6 +269,9 @@ class BackendConfig(_Section):
     echo_gate: float = _num(0.15, 0.0, 10.0, lo_open=True,
                             doc="largest |predicted − measured| echo accepted [m]")
     further_echoes: bool = False
+    missed_echo_gate: float = _num(0.05, 0.0, 10.0, lo_open=True,
+                                   doc="a first echo this much longer than the nearest edge's "
+                                       "prediction goes to an edge predicting it this well [m]")
     plate_stable_tolerance: float = _num(0.02, 0.0, 10.0, lo_open=True,
                                          doc="largest corner change of a stable estimate [m]")
     plate_stable_count: int = _num(5, 1, 10000,
@@ -262,6 +289,11 @@ class BackendConfig(_Section):
     rebuild_tolerance: float = _num(0.03, 0.0, 10.0, lo_open=True,
                                     doc="rebuild the maps when an estimated sensor position "
                                         "moved by more than this [m]")
+    odometry_bias: bool = True  # factor graph: estimate the run's odometry scale/heading bias
+    bias_scale_sigma: float = _num(0.05, 0.0, 1.0, lo_open=True,
+                                   doc="prior std of the odometry scale bias [-]")
+    bias_heading_sigma_deg_per_m: float = _num(2.0, 0.0, 90.0, lo_open=True,
+                                               doc="prior std of the heading drift [deg/m]")
 
 
 @dataclass(frozen=True)

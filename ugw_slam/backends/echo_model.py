@@ -117,16 +117,25 @@ def as_echoes(echo_m: float | ArrayLike | None) -> FloatArray:
 
 
 def associate(sensor_xy: ArrayLike, params: ArrayLike, echoes: FloatArray,
-              gates: float | ArrayLike, further: bool) -> list[tuple[int, float]]:
+              gates: float | ArrayLike, further: bool,
+              missed_gate: float | None = None) -> list[tuple[int, float]]:
     """Data association: the first echo to the nearest edge under the estimate, further
     echoes to the edge whose predicted distance is closest; a pair (k, d) is kept only if
-    |h_k − d| ≤ gates[k] (one gate per edge, or one for all). Returns [(edge, d), ...]."""
+    |h_k − d| ≤ gates[k] (one gate per edge, or one for all). With `missed_gate`, a first
+    echo longer than the nearest edge's prediction by more than that goes to the edge that
+    predicts it best, if that one is within missed_gate: the detector missed the nearest
+    echo (e.g. two edges equally far), so the echo must not drag a weakly known nearest edge
+    (a wide gate) out onto another edge's distance. Returns [(edge, d), ...]."""
     if len(echoes) == 0:
         return []
     h = sensor_edge_distances(sensor_xy, params)
     g = np.broadcast_to(np.asarray(gates, dtype=float), (4,))
     pairs: list[tuple[int, float]] = []
     k = int(np.argmin(h))
+    if missed_gate is not None and echoes[0] - h[k] > missed_gate:
+        best = int(np.argmin(np.abs(h - echoes[0])))
+        if abs(h[best] - echoes[0]) <= missed_gate:
+            k = best
     if abs(h[k] - echoes[0]) <= g[k]:
         pairs.append((k, float(echoes[0])))
     if further:

@@ -1,7 +1,9 @@
-"""Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses and one rectangle landmark.
+"""Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses, one rectangle landmark and the
+run's odometry bias.
 
-Variables: x_i (Pose2) per measurement and one landmark m = (θ0, r0, r1, r2, r3) (Vector5):
-edge k is the line (r_k, θ0 + kπ/2) with outward normal (DESIGN.md).
+Variables: x_i (Pose2) per measurement, one landmark m = (θ0, r0, r1, r2, r3) (Vector5):
+edge k is the line (r_k, θ0 + kπ/2) with outward normal (DESIGN.md), and the odometry bias
+β = (scale s, heading drift ω [rad/m]) (Vector2, odometry_model.py).
 
 Why one rectangle landmark rather than four free (r, θ) lines: the plate model of the method
 is a rectangle (eq. 3.5, θ0 and four offsets), so five parameters carry exactly its degrees of
@@ -13,11 +15,23 @@ same (θ0, r) the beamforming estimate hands over; and each echo factor stays bi
 Factors:
 - PriorFactorPose2 on the first pose (the known start ∘ first increment) and on any pose
   with an external (AR-tag / tracker) measurement;
-- BetweenFactorPose2 for every odometry increment, diagonal std from `odometry_sigmas`;
+- for every odometry increment a biased odometry CustomFactor on (x_{i−1}, x_i, β)
+  (factors.py), diagonal std of the random part from `odometry_sigmas`, and one prior
+  N(0, diag(bias_scale_sigma, bias_heading_sigma_deg_per_m)²) on β; with
+  backend.odometry_bias false, BetweenFactorPose2 instead. A crawler's odometry error is
+  mostly a per-run bias; independent per-step factors cannot represent it (they needed a
+  10× inflated heading std), while with β the heading drift is estimated once the echoes
+  fix the trajectory relative to the plate, and with it the world-frame rotation of
+  trajectory and plate, which only the anchored start and the odometry observe;
 - PriorFactorVector on m from the rectangle estimate passed to `initialize_plate` (once);
-- echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust Huber
-  noise. Association: the first echo to the nearest edge under the current estimate, further
-  echoes (optional) to the edge with the closest prediction; gated per edge by
+- echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust noise
+  (backend.robust_kernel: Cauchy by default, whose influence falls off for large residuals,
+  so outliers inside the gate barely move the estimate; Huber's stays constant).
+  Association: the first echo to the nearest edge under the current estimate — unless it is
+  longer than that prediction by more than missed_echo_gate and another edge predicts it
+  within missed_echo_gate (the nearest echo was missed, e.g. two equally far edges
+  cancelling: such an echo dragged a weakly known edge 20 cm out) — further echoes
+  (optional) to the edge with the closest prediction; gated per edge by
   |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal (cheap: the
   landmark is in the root clique). Echoes that arrive before the landmark exists are kept and
   attached at initialisation; edges fewer than `seen_edge_echoes` of them support get the weak
@@ -27,10 +41,11 @@ Factors:
 Each `update()` receives a fresh graph and only the new values (DESIGN.md, iSAM2 note).
 The landmark sits in every clique of the Bayes tree, so relinearising it re-eliminates the
 whole tree; the echo residual is linear in r_k, so only θ0 has a relinearisation threshold
-(`relinearize_plate_theta_deg`). Gauge: only the start prior and the odometry fix the global
-frame; echoes fix poses relative to the plate, so a slow common rotation of trajectory and
-plate (std ≈ 0.4° on the test drive) remains — compare after SE(2) alignment (trajectory.py)
-or give AR-tag poses.
+(`relinearize_plate_theta_deg`). The bias is in every odometry factor, so it sits in the root
+clique too; the odometry residual is linear in ω and nearly so in s (BIAS_RELINEARIZE_SCALE).
+Gauge: only the start prior and the odometry fix the global frame; echoes fix poses relative
+to the plate, so a common rotation of trajectory and plate is observed only through the
+odometry from the anchored start (better with β, see above) — or give AR-tag poses.
 """
 
 from __future__ import annotations
@@ -58,11 +73,17 @@ from ugw_slam.backends.echo_model import (
     rectangle_plate,
     seen_edges,
 )
-from ugw_slam.backends.factors import echo_range_factor
+from ugw_slam.backends.factors import biased_odometry_factor, echo_range_factor
+from ugw_slam.backends.odometry_model import correct_increment
 from ugw_slam.config import BackendConfig, Config
 from ugw_slam.geometry import Plate, sensor_position
 
 PLATE_KEY = gtsam.symbol("l", 0)
+BIAS_KEY = gtsam.symbol("b", 0)
+#: iSAM2 relinearisation threshold of the odometry scale bias; the heading drift enters the
+#: odometry residual linearly and is never relinearised (each relinearisation of the bias
+#: relinearises every odometry factor)
+BIAS_RELINEARIZE_SCALE = 0.01
 
 
 def pose_key(i: int) -> int:
@@ -94,18 +115,23 @@ class FactorGraphBackend:
         thresholds.insert(("x", np.full(3, config.relinearize_threshold)))
         thresholds.insert(("l", np.array([math.radians(config.relinearize_plate_theta_deg)]
                                          + [1e9] * 4)))
+        thresholds.insert(("b", np.array([BIAS_RELINEARIZE_SCALE, 1e9])))
         params.setRelinearizeThreshold(thresholds)
         params.relinearizeSkip = config.relinearize_skip
         self._isam = gtsam.ISAM2(params)
         base = gtsam.noiseModel.Isotropic.Sigma(1, config.echo_range_sigma)
-        self._echo_noise = (gtsam.noiseModel.Robust.Create(
-            gtsam.noiseModel.mEstimator.Huber.Create(config.huber_k), base) if robust else base)
+        kernel = (gtsam.noiseModel.mEstimator.Huber if config.robust_kernel == "huber"
+                  else gtsam.noiseModel.mEstimator.Cauchy)
+        self._echo_noise = (gtsam.noiseModel.Robust.Create(kernel.Create(config.huber_k), base)
+                            if robust else base)
         self._initial_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
             [config.initial_pose_sigma, config.initial_pose_sigma,
              math.radians(config.initial_yaw_sigma_deg)]))
         self._external_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
             [config.external_pose_sigma, config.external_pose_sigma,
              math.radians(config.external_yaw_sigma_deg)]))
+        self._bias_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.bias_scale_sigma, math.radians(config.bias_heading_sigma_deg_per_m)]))
         self._n = 0
         self._pending: list[tuple[int, FloatArray]] = []
         self._has_plate = False
@@ -128,12 +154,20 @@ class FactorGraphBackend:
         ext = as_external_pose(external_pose)
         i, key = self._n, pose_key(self._n)
         graph = gtsam.NonlinearFactorGraph()
-        guess = compose(self.current_pose(), u)
+        values = gtsam.Values()
+        bias = self.odometry_bias()
+        guess = compose(self.current_pose(), u if bias is None else correct_increment(u, bias))
         if i == 0:
             graph.add(gtsam.PriorFactorPose2(key, _pose2(guess), self._initial_noise))
+            if self.config.odometry_bias:
+                graph.add(gtsam.PriorFactorVector(BIAS_KEY, np.zeros(2), self._bias_noise))
+                values.insert(BIAS_KEY, np.zeros(2))
         else:
             noise = gtsam.noiseModel.Diagonal.Sigmas(odometry_sigmas(u, self.config))
-            graph.add(gtsam.BetweenFactorPose2(pose_key(i - 1), key, _pose2(u), noise))
+            if self.config.odometry_bias:
+                graph.add(biased_odometry_factor(pose_key(i - 1), key, BIAS_KEY, u, noise))
+            else:
+                graph.add(gtsam.BetweenFactorPose2(pose_key(i - 1), key, _pose2(u), noise))
         if ext is not None:
             graph.add(gtsam.PriorFactorPose2(key, _pose2(ext), self._external_noise))
             guess = ext
@@ -142,7 +176,6 @@ class FactorGraphBackend:
                                    self._edge_gates())
         elif len(echoes):
             self._pending.append((i, echoes))
-        values = gtsam.Values()
         values.insert(key, _pose2(guess))
         self._isam.update(graph, values)
         self._n += 1
@@ -185,7 +218,7 @@ class FactorGraphBackend:
     def _add_echo_factors(self, graph: gtsam.NonlinearFactorGraph, i: int, pose: FloatArray,
                           m: FloatArray, echoes: FloatArray, gates: FloatArray) -> None:
         pairs = associate(sensor_position(pose, self.offset), m, echoes, gates,
-                          self.config.further_echoes)
+                          self.config.further_echoes, self.config.missed_echo_gate)
         for edge, d in pairs:
             graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
                                         self._echo_noise))
@@ -206,6 +239,13 @@ class FactorGraphBackend:
         if self._n == 0:
             return self._start.copy()
         return _array(self._isam.calculateEstimatePose2(pose_key(self._n - 1)))
+
+    def odometry_bias(self) -> FloatArray | None:
+        """Estimated odometry bias (scale [-], heading drift [rad/m]); None when not modelled
+        (backend.odometry_bias false) or before the first measurement."""
+        if not (self.config.odometry_bias and self._n):
+            return None
+        return np.asarray(self._isam.calculateEstimateVector(BIAS_KEY), dtype=float)
 
     def _plate_params(self) -> FloatArray:
         return np.asarray(self._isam.calculateEstimateVector(PLATE_KEY), dtype=float)

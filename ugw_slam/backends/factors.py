@@ -1,10 +1,14 @@
-"""gtsam factors of the factor-graph backend (the only custom one: the echo-range factor).
+"""gtsam factors of the factor-graph backend: the echo-range factor and the biased odometry
+factor (the only custom ones).
 
 Echo-range factor between a pose x_i (Pose2) and the rectangle landmark m = (θ0, r0..r3)
 (Vector5, see echo_model): residual e = h_k(x_i, m) − d = r_k − (x_i ∘ o)·n_k − d for the
 associated edge k and measured echo d, with the analytic Jacobians of echo_model.echo_range
 (Pose2 tangent: gtsam's retract x ∘ Exp(ξ), ξ = (v_x, v_y, ω)). The rectangle landmark keeps
 the four edges perpendicular by construction, so no perpendicularity factors are needed.
+
+Biased odometry factor between x_{i−1}, x_i (Pose2) and the run's odometry bias β = (s, ω)
+(Vector2): residual ĥ(x_{i−1}, x_i, β) − û of odometry_model (scale and heading drift).
 
 Every error function is wrapped by `checked`: gtsam reads the Jacobians a Python factor
 writes without checking them, and a wrong shape crashes the interpreter.
@@ -19,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ugw_slam.backends.echo_model import N_PLATE, echo_range
+from ugw_slam.backends.odometry_model import N_BIAS, biased_odometry_error
 from ugw_slam.errors import GeometryError
 
 FactorResult = tuple[np.ndarray, list[np.ndarray]]
@@ -75,3 +80,18 @@ def echo_range_factor(pose_key: int, plate_key: int, echo_m: float, edge: int,
     evaluate = echo_range_evaluator(pose_key, plate_key, echo_m, edge, offset)
     return gtsam.CustomFactor(noise, [pose_key, plate_key],
                               checked(evaluate, (3, N_PLATE), "echo-range factor"))
+
+
+def biased_odometry_factor(from_key: int, to_key: int, bias_key: int, measured: ArrayLike,
+                           noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """The odometry factor e = ĥ(x_{i−1}, x_i, β) − û on (Pose2, Pose2, Vector2 bias)."""
+    u = np.asarray(measured, dtype=float).copy()
+
+    def evaluate(values: gtsam.Values) -> FactorResult:
+        a, b = values.atPose2(from_key), values.atPose2(to_key)
+        e, j_from, j_to, j_bias = biased_odometry_error(
+            (a.x(), a.y(), a.theta()), (b.x(), b.y(), b.theta()), values.atVector(bias_key), u)
+        return e, [j_from, j_to, j_bias]
+
+    return gtsam.CustomFactor(noise, [from_key, to_key, bias_key],
+                              checked(evaluate, (3, 3, N_BIAS), "odometry factor"))
