@@ -129,6 +129,16 @@ def _jobs(strategies: Sequence[str], runs: int, first_seed: int) -> list[tuple[s
     return [(name, first_seed + k) for name in strategies for k in range(runs)]
 
 
+def check_jobs(strategies: Sequence[str], runs: int, workers: int | None) -> None:
+    """ConfigError for a campaign that cannot run (before any work is spent on it)."""
+    if runs < 1:
+        raise ConfigError(f"--runs must be >= 1, got {runs}")
+    if not strategies:
+        raise ConfigError("--strategies: need at least one strategy")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+
+
 def run_jobs(config: Config, strategies: Sequence[str], runs: int, *,
              run_fn: RunFn | None = None, workers: int | None = None,
              scheduler: str | None = None, progress: bool = True) -> list[RunRecord]:
@@ -138,12 +148,7 @@ def run_jobs(config: Config, strategies: Sequence[str], runs: int, *,
     scheduler: address of an existing Dask distributed scheduler; otherwise a local process
     pool of `workers` processes (default: all cores), or in-process when workers == 1.
     """
-    if runs < 1:
-        raise ConfigError(f"--runs must be >= 1, got {runs}")
-    if not strategies:
-        raise ConfigError("--strategies: need at least one strategy")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    check_jobs(strategies, runs, workers)
     from tqdm import tqdm
 
     jobs = _jobs(strategies, runs, config.seed)
@@ -285,6 +290,7 @@ def run_benchmark(config: Config, strategies: Sequence[str] = DEFAULT_STRATEGIES
     """Run the Monte-Carlo comparison and summarise it (nothing is written)."""
     t0 = time.perf_counter()
     strategies = tuple(dict.fromkeys(strategies))
+    check_jobs(strategies, runs, workers)
     # the bound first: a start it rejects fails before any run is spent
     levels = tuple(sorted(set(ORACLE_TARGETS) | set(targets)))
     bound = oracle_from_config(config, levels) if oracle else {}

@@ -52,14 +52,16 @@ from numpy.typing import NDArray
 
 from explorer.frontiers import Frontiers, extract_frontiers, point_is_valid
 from explorer.motion import (
-    ClearanceGrid,
     Path,
+    ReachMap,
     approachable,
     path_clear,
     plan_path,
+    reach_gap,
     safe_cells,
 )
 from explorer.robot import PoseSource, Robot, WheelOdometry, make_robot
+from explorer.safeguard import Safeguard
 from explorer.strategies import PlanningContext, Strategy, make_strategy
 from ugw_slam.backends import make_backend
 from ugw_slam.backends.base import PlateStability
@@ -67,6 +69,7 @@ from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajecto
 from ugw_slam.config import Config
 from ugw_slam.errors import ConfigError, HardwareError
 from ugw_slam.geometry import Plate, plate_to_world, rotation, sensor_position
+from ugw_slam.mapping.clearance import ClearanceGrid, admits
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.observation import EchoObservation
 
@@ -79,9 +82,13 @@ STOP_OFF_GRID = "estimate_off_grid"
 STOP_ACQUISITION = "acquisition_fault"
 #: a failed acquisition (HardwareError) is tried again this many times before the run stops
 ACQUISITION_RETRIES = 3
-#: the backend's odometry heading std per step is this many times the simulated one: the
+#: the backend's odometry heading std per step is this many times the simulated one for
+#: backends without a bias model (EKF, factor graph with backend.odometry_bias false): the
 #: simulated heading error is a per-run bias (correlated over the run), which independent
-#: per-step factors with the nominal std would trust far too much
+#: per-step factors with the nominal std would trust far too much. The factor graph with its
+#: bias variable uses the nominal std (10 runs, world ATE of the runs that explored: 1.3 cm;
+#: 2.8 cm with 10× and no bias variable; with the bias variable and 10× one run left the
+#: plate, the inflated per-step noise swamping what the odometry says about the bias)
 ODOMETRY_INFLATION = 10.0
 
 
@@ -256,6 +263,8 @@ class ExplorationRun:
         self.robot: Robot = make_robot(config.robot, start, yaw)
         self.pose_source = PoseSource(self.robot, config.robot.pose_noise)
         self.blacklist = np.zeros(self.spec.shape, dtype=bool)
+        # distance from each set-aside cell to the sensor's safe component when it was set aside
+        self.aside_gap = np.full(self.spec.shape, np.inf)
         self.observer = observer
         self.state = LoopState(self.spec, self.plate, self.mapper, set_aside=self.blacklist)
         self.travelled = 0.0
@@ -267,8 +276,10 @@ class ExplorationRun:
         self.rejected = 0
         self.margin = safety_margin(config)
         self._safe: NDArray[np.bool_] | None = None
+        self._reach: tuple[NDArray[np.bool_], FloatArray, ReachMap] | None = None
         self.unreachable = 0
         self.acquisition_faults: list[str] = []
+        self.safeguard = Safeguard.from_config(ex, self.sensor_est)
         self.slam = config.backend.kind != "ground-truth"
         if self.slam:
             self._init_slam()
@@ -277,10 +288,12 @@ class ExplorationRun:
         """Backend at the known start pose (with the robot's own sensor offset), odometry."""
         ox, oy = self.robot.sensor_offset
         b = self.config.backend
+        biased = b.kind == "factor-graph" and b.odometry_bias  # models the drift itself
+        inflation = 1.0 if biased else ODOMETRY_INFLATION
         self._slam_config = self.config.replace(**{
             "robot.sensor_offset_x": float(ox), "robot.sensor_offset_y": float(oy),
             "backend.odometry_rotation_noise_deg_per_m":
-                ODOMETRY_INFLATION * b.odometry_rotation_noise_deg_per_m})
+                inflation * b.odometry_rotation_noise_deg_per_m})
         cfg = self._slam_config
         self._start_pose = np.array(self.robot.pose, dtype=float)
         self.backend = make_backend(cfg, self._start_pose, cfg.backend.kind)
@@ -306,17 +319,27 @@ class ExplorationRun:
         signal = self._acquire_with_retries(true_xy)
         if signal is None:
             return STOP_ACQUISITION
-        raw = self.pipeline.process(signal)
+        raw = self.safeguard.observe(self.pipeline, signal)  # None: a refused record (lost)
+        echo = None if raw is None else raw.first_echo
+        mapped = raw is not None
         if self.slam:
-            pose_est = self._estimate_pose(raw.first_echo)
+            pose_est = self._estimate_pose(echo)
             if not self.spec.contains(self.sensor_est[None, :])[0]:
                 return STOP_OFF_GRID
         else:
-            self.sensor_est = self.tracked_sensor()
-        obs = self.gate(raw)
-        self.mapper.update(self.sensor_est, obs)
-        self.clearance.update(self.sensor_est, obs.first_echo)
-        self._safe = None
+            tracked = self.safeguard.check_pose(self.tracked_sensor(), self.travelled)
+            mapped = mapped and tracked is not None  # a LOST pose or a jump is not mapped
+            self.sensor_est = self.sensor_est if tracked is None else tracked
+        if mapped:
+            rejected = self.rejected
+            obs = self.gate(raw)
+            self.mapper.update(self.sensor_est, obs)
+            self.rejected += self.clearance.update(self.sensor_est, obs.first_echo)
+            self.safeguard.note_echo(self.rejected > rejected)
+            self._safe = None
+        stop = self.safeguard.stop_reason()
+        if stop:
+            return stop
         if self.slam:
             self._follow_estimate(pose_est)
         labelled = self.mapper.in_plate
@@ -328,7 +351,7 @@ class ExplorationRun:
         t["coverage"].append(float(cov))
         t["error_coverage"].append(float(err))
         t["sensor_xy"].append([float(true_xy[0]), float(true_xy[1])])
-        t["echo_m"].append(None if raw.first_echo is None else float(raw.first_echo))
+        t["echo_m"].append(None if echo is None else float(echo))
         st = self.state
         st.step, st.distance, st.coverage = len(t["distance_m"]), self.travelled, float(cov)
         st.trajectory = t["sensor_xy"]
@@ -446,10 +469,8 @@ class ExplorationRun:
     def gate(self, obs: EchoObservation) -> EchoObservation:
         """Drop a first echo that contradicts earlier ones (the edge distance is 1-Lipschitz:
         e(s) ≤ d*_k + |s − s_k|); the mapper then sees "no echo" for this measurement."""
-        if obs.first_echo is None:
-            return obs
-        bound = self.clearance.upper_bound(self.sensor_est)
-        if obs.first_echo <= bound + self.config.explorer.echo_gate:
+        if admits(self.clearance, self.sensor_est, obs.first_echo,
+                  self.config.explorer.echo_gate):
             return obs
         self.rejected += 1
         return dataclasses.replace(obs, first_echo=None)
@@ -459,7 +480,48 @@ class ExplorationRun:
         if self._safe is None:
             in_plate = self.mapper.in_plate
             self._safe = safe_cells(in_plate, self.clearance.mask(self.margin, within=in_plate))
+            self._rejoin(self._safe)
         return self._safe
+
+    def _rejoin(self, safe: NDArray[np.bool_], reach: int = 3) -> None:
+        """A sensor believed a few mm outside the safe cells (SLAM mode: the estimate moved
+        after the plan) may go straight back to the nearest safe cell within `reach` cells:
+        that line of cells counts as safe. Without it every path would start in an unsafe
+        cell and the run would stop at once (5 of 20 factor-graph runs did)."""
+        if not self.spec.contains(self.sensor_est[None, :])[0]:
+            return
+        i, j = (int(k[0]) for k in self.spec.index(self.sensor_est))
+        if safe[i, j]:
+            return
+        r0, c0 = max(i - reach, 0), max(j - reach, 0)
+        rows, cols = np.nonzero(safe[r0:i + reach + 1, c0:j + reach + 1])
+        if rows.size == 0:
+            return
+        k = int(np.argmin((rows + r0 - i) ** 2 + (cols + c0 - j) ** 2))
+        ti, tj = rows[k] + r0, cols[k] + c0
+        n = max(abs(ti - i), abs(tj - j)) + 1
+        line = np.rint(np.linspace((i, j), (ti, tj), n)).astype(int)
+        safe[line[:, 0], line[:, 1]] = True
+
+    def reach(self) -> ReachMap:
+        """The sensor's safe component and nearest cells over the in-plate box (cached for
+        the current safe cells and sensor position)."""
+        safe = self.safe()
+        cached = self._reach
+        if cached is None or cached[0] is not safe or not np.array_equal(cached[1],
+                                                                         self.sensor_est):
+            cached = (safe, self.sensor_est.copy(),
+                      ReachMap(safe, self.spec, self.sensor_est, self.mapper.in_plate))
+            self._reach = cached
+        return cached[2]
+
+    def gap(self, points: FloatArray) -> FloatArray:
+        """`reach_gap` of the points from the sensor now: the cached `reach` map, or one
+        built for them when they lie outside its in-plate box (a goal after a rebuild)."""
+        reach = self.reach()
+        if reach.covers(points):
+            return reach.gap(points)
+        return reach_gap(self.safe(), self.spec, self.sensor_est, points)
 
     # -- planning -------------------------------------------------------------------
     def replan(self) -> tuple[FloatArray, Path] | str:
@@ -475,9 +537,19 @@ class ExplorationRun:
         safe = self.safe()
         if candidates.any():
             idx = np.flatnonzero(candidates)
-            ok = approachable(safe, self.spec, self.sensor_est, fr.xy[idx], ex.measure_step)
-            candidates[idx[~ok]] = False
+            pts = fr.xy[idx]
+            ok = np.hypot(*(pts - self.sensor_est).T) - self.gap(pts) >= ex.measure_step
+            candidates[idx[~ok]] = False  # approachable: a safe motion brings it Δ closer
         self.unreachable = int(np.count_nonzero(fr.valid & ~candidates))
+        plan = self._choose(fr, candidates, safe)
+        if plan is None and self._readmit(fr, safe):
+            return self.replan()
+        return STOP_NO_VALID if plan is None else plan
+
+    def _choose(self, fr: Frontiers, candidates: NDArray[np.bool_],
+                safe: NDArray[np.bool_]) -> tuple[FloatArray, Path] | None:
+        """The strategy's goal among the candidates and a safe path to it; a goal the path
+        planner cannot serve is set aside and the strategy asked again."""
         while candidates.any():
             idx = np.flatnonzero(candidates)
             ctx = PlanningContext(fr.xy[idx], self.sensor_est, self.mapper.probability,
@@ -487,16 +559,39 @@ class ExplorationRun:
                              tail=self.margin + 3 * self.spec.cell)
             if path is not None and path.length > 1e-3:
                 return fr.xy[k], path
-            self.blacklist[fr.rows[k], fr.cols[k]] = True
+            self._mark(fr.rows[k:k + 1], fr.cols[k:k + 1], fr.xy[k:k + 1])
             candidates[k] = False
             self.unreachable += 1
-        return STOP_NO_VALID
+        return None
+
+    def _mark(self, rows: NDArray[np.intp], cols: NDArray[np.intp], xy: FloatArray) -> None:
+        """Set frontier cells aside, remembering how far the safe component was from them."""
+        self.blacklist[rows, cols] = True
+        self.aside_gap[rows, cols] = self.gap(xy)
+
+    def _readmit(self, fr: Frontiers, safe: NDArray[np.bool_]) -> bool:
+        """Before the run stops: a set-aside mark lapses when the safe component has come at
+        least Δ closer to its point since (new echoes widened it, e.g. while the robot crept
+        out of a start near two edges); True when any did. Each lapse needs the gap to shrink
+        by Δ, so this cannot cycle without new knowledge."""
+        marked = np.flatnonzero(fr.valid & self.blacklist[fr.rows, fr.cols])
+        if marked.size == 0:
+            return False
+        rows, cols = fr.rows[marked], fr.cols[marked]
+        gap = self.gap(fr.xy[marked])
+        lapsed = gap < self.aside_gap[rows, cols] - self.config.explorer.measure_step
+        self.blacklist[rows[lapsed], cols[lapsed]] = False
+        return bool(lapsed.any())
 
     def set_aside(self) -> None:
         """Standing at the safety margin, the sensor is as close as it may come to the nearby
-        valid frontier points that no safe motion brings closer: those that a measurement
-        from the margin has covered (radius grid below ρ_eff, the smallest first echo the
-        margin lets the sensor reach, or ρ if larger) are set aside for good."""
+        valid frontier points that no safe motion brings 3Δ closer (within 4ρ): those that a
+        measurement from the margin has covered (radius grid below ρ_eff, the smallest first
+        echo the margin lets the sensor reach, or ρ if larger) are set aside until the safe
+        component comes Δ closer (`_readmit`). While the safe region is smaller than a disk
+        of radius ρ (the start), only Δ of progress is asked for: there the region is small
+        because little is known, not because of an edge, and asking for 3Δ set every point
+        aside at a start 0.2 m from two edges (5 of 30 runs stopped at 7.5 % coverage)."""
         ex = self.config.explorer
         if self.clearance.clearance(self.sensor_est)[0] >= self.margin + 2 * ex.measure_step:
             return
@@ -509,25 +604,33 @@ class ExplorationRun:
         if not near.any():
             return
         idx = np.flatnonzero(near)
+        small = np.count_nonzero(self.safe()) * self.spec.cell**2 < np.pi * ex.rho**2
         ok = approachable(self.safe(), self.spec, self.sensor_est, fr.xy[idx],
-                          3 * ex.measure_step, window=4 * ex.rho)
-        self.blacklist[fr.rows[idx[~ok]], fr.cols[idx[~ok]]] = True
+                          (1 if small else 3) * ex.measure_step, window=4 * ex.rho)
+        if not ok.all():
+            bad = idx[~ok]
+            self._mark(fr.rows[bad], fr.cols[bad], fr.xy[bad])
 
     # -- motion ---------------------------------------------------------------------
     def advance(self, waypoints: list[FloatArray], step: float) -> float:
         """Drive the sensor up to `step` along the waypoints; returns the travelled length."""
         moved = 0.0
         while waypoints and step - moved > 1e-6:
-            target = self.to_true(waypoints[0])
-            m = self.robot.drive(target, step - moved, self.robot_rng)
-            self.min_edge = min(self.min_edge,
-                                float(self.plate.signed_distance(m.sensor_path).min()))
-            moved += m.travelled
-            if np.hypot(*(self.robot.sensor_xy - target)) < 1e-3:
+            travelled, reached = self.drive_towards(self.to_true(waypoints[0]), step - moved)
+            moved += travelled
+            if reached:
                 waypoints.pop(0)
-            elif m.travelled < 1e-9:
+            elif travelled < 1e-9:
                 break
         return moved
+
+    def drive_towards(self, target: FloatArray, max_travel: float) -> tuple[float, bool]:
+        """Move the sensor towards `target` by at most `max_travel` of sensor path (the
+        simulated robot here; the live loop's robot adapter there); returns the travelled
+        length and whether the sensor has reached `target`."""
+        m = self.robot.drive(target, max_travel, self.robot_rng)
+        self.min_edge = min(self.min_edge, float(self.plate.signed_distance(m.sensor_path).min()))
+        return m.travelled, bool(np.hypot(*(self.robot.sensor_xy - target)) < 1e-3)
 
     def run(self, progress: bool) -> ExplorationResult:
         from tqdm import tqdm
@@ -541,6 +644,7 @@ class ExplorationRun:
                 break
             stopped = self.measure()
         need_plan, goal, waypoints, since_plan = True, None, [], 0.0
+        timed, before = False, None   # replanning only for s_exp; the goal before this one
         while not stopped:
             if self.travelled >= ex.max_distance - 1e-9:
                 stopped = STOP_MAX_DISTANCE
@@ -550,14 +654,17 @@ class ExplorationRun:
                 if isinstance(plan, str):
                     stopped = plan
                     break
-                goal, path = plan
-                waypoints = list(path.waypoints[1:])
-                self.state.goal, self.state.waypoints = goal, waypoints
                 since_plan, need_plan = 0.0, False
+                if timed and self._flips_back(plan[0], before):
+                    timed = False  # keep going to the current goal (see _flips_back)
+                else:
+                    before, (goal, path) = goal, plan
+                    waypoints = list(path.waypoints[1:])
+                    self.state.goal, self.state.waypoints = goal, waypoints
             moved = self.advance(waypoints, min(ex.measure_step, ex.max_distance - self.travelled))
             if moved < 1e-6:
                 i, j = self.spec.index(goal)
-                self.blacklist[i[0], j[0]] = True
+                self._mark(i, j, goal[None, :])
                 need_plan = True
                 continue
             self.travelled += moved
@@ -571,10 +678,27 @@ class ExplorationRun:
             valid = point_is_valid(self.mapper.in_plate, self.mapper.radius, self.spec, ex.rho,
                                    goal)
             self.set_aside()
+            if not waypoints and (np.hypot(*(goal - self.sensor_est))
+                                  - self.gap(goal[None, :])[0] < ex.measure_step):
+                i, j = self.spec.index(goal)  # at the end of a path that stops short of it
+                self._mark(i, j, goal[None, :])
             clear = path_clear(self.safe(), self.spec, [self.sensor_est, *waypoints])
-            need_plan = (not waypoints or not valid or not clear
-                         or (self.strategy.multi_step and since_plan >= ex.s_exp - 1e-9))
+            must = not waypoints or not valid or not clear
+            timed = (not must and self.strategy.multi_step and since_plan >= ex.s_exp - 1e-9)
+            need_plan = must or timed
         bar.close()
+        return self.result(stopped)
+
+    def _flips_back(self, new_goal: FloatArray, before: FloatArray | None) -> bool:
+        """A timed replan (s_exp) that picks the goal abandoned at the previous replan while
+        the current goal is still valid and reachable: the utility is flip-flopping between
+        two goals (seen with the prior strategy: 30 m between two edge points), so the loop
+        keeps the current goal until it is reached or becomes invalid."""
+        return before is not None and float(np.hypot(*(new_goal - before))) < 2 * self.spec.cell
+
+    def result(self, stopped: str) -> ExplorationResult:
+        """The run so far as an `ExplorationResult` that stopped because of `stopped`."""
+        ex = self.config.explorer
         estimate = self.mapper.estimate()
         t = self.trace
         result = ExplorationResult(

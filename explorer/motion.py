@@ -5,11 +5,11 @@ motion goes straight when every cell along the segment is safe, and otherwise fo
 shortest 8-connected path through safe cells (Dijkstra with scipy.sparse.csgraph on a grid
 coarsened by an integer factor), shortened by line-of-sight.
 
-On top of the in-plate label, `ClearanceGrid` keeps a lower bound of the distance to the
-true edge that follows from the first echoes alone (the convex hull of the echo disks lies on
-the convex plate). Requiring it to be at least a margin along the path keeps the sensor that
-far from every edge whenever the echoes are not overestimated, while the radius grid (ρ)
-keeps the goals themselves away from the edges.
+On top of the in-plate label, `ClearanceGrid` (ugw_slam.mapping.clearance) keeps a lower
+bound of the distance to the true edge that follows from the first echoes alone (the convex
+hull of the echo disks lies on the convex plate). Requiring it to be at least a margin along
+the path keeps the sensor that far from every edge whenever the echoes are not
+overestimated, while the radius grid (ρ) keeps the goals themselves away from the edges.
 """
 
 from __future__ import annotations
@@ -28,94 +28,6 @@ from ugw_slam.mapping.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-
-class ClearanceGrid:
-    """A lower bound of the distance to the nearest edge from the first echoes alone.
-
-    A first echo d*_k at s_k says the open disk B(s_k, d*_k) holds no edge, so (echo not
-    overestimated) the disk lies on the plate; the plate is convex, hence it contains the
-    convex hull K of all such disks, and the distance from x to the plate's boundary is at
-    least its distance to K's boundary:
-
-        c(x) = min_θ (h(θ) − x·n(θ)),   h(θ) = max_k (s_k·n(θ) + d*_k)
-
-    with h the support function of K, kept on `n_theta` directions. Unlike the single-disk
-    bound max_k (d*_k − |x − s_k|), it is tight along a straight edge, so the sensor may
-    travel parallel to an edge at the margin. The echoes also bound the distance from above,
-    e(x) ≤ min_k (d*_k + |x − s_k|); a new echo above that bound at its own position
-    contradicts earlier ones and is clipped to it (the lower statement is the safe one).
-    Echoes may be overestimated by a few mm (up to ~2 cm near corners, where the crosstalk
-    window shapes the nearest echo): each disk is shrunk by `tolerance` before it enters K.
-    """
-
-    def __init__(self, spec: GridSpec, n_theta: int = 360, tolerance: float = 0.0) -> None:
-        self.spec = spec
-        self.tolerance = float(tolerance)
-        theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
-        self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
-        self.support = np.full(n_theta, -np.inf)
-        # echo disks (s_k, d*_k) in a buffer that doubles when full; the first `_n` rows are in use
-        self._disks = np.empty((64, 3))
-        self._n = 0
-
-    def upper_bound(self, point: ArrayLike) -> float:
-        """min_k (d*_k + |x − s_k|) at one point (+inf before the first echo)."""
-        if not self._n:
-            return float("inf")
-        p = as_points(point, "point")[0]
-        disks = self._disks[:self._n]
-        d = np.hypot(disks[:, 0] - p[0], disks[:, 1] - p[1])
-        return float(np.min(disks[:, 2] + d))
-
-    def update(self, sensor_xy: ArrayLike, first_echo: float | None) -> None:
-        """Fold in one measurement; a missing echo (None) says nothing and is skipped."""
-        if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
-            return
-        s = as_points(sensor_xy, "sensor_xy")[0]
-        first_echo = min(float(first_echo), self.upper_bound(s))
-        if self._n == len(self._disks):
-            self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
-        self._disks[self._n] = (s[0], s[1], first_echo)
-        self._n += 1
-        np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
-                   out=self.support)
-
-    def clearance(self, points: ArrayLike) -> FloatArray:
-        """c(x) at each point (negative outside K, −inf before the first echo)."""
-        p = as_points(points, "points")
-        return (self.support[None, :] - p @ self.normals.T).min(axis=1)
-
-    def mask(self, margin: float, within: BoolArray | None = None) -> BoolArray:
-        """Cells whose every point has c ≥ margin: centres inside K shrunk by margin + cell/√2,
-        a convex polygon filled row by row from its half-planes x·n(θ) ≤ h(θ) − margin'.
-        With `within`, only the bounding box of its True cells is filled (the rest is False).
-        """
-        spec = self.spec
-        out = np.zeros(spec.shape, dtype=bool)
-        if not self._n:
-            return out
-        r0, r1, c0, c1 = 0, spec.shape[0], 0, spec.shape[1]
-        if within is not None:
-            rows, cols = np.flatnonzero(within.any(axis=1)), np.flatnonzero(within.any(axis=0))
-            if rows.size == 0:
-                return out
-            r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-        b0 = self.support - (margin + spec.cell / np.sqrt(2.0))
-        ys = spec.origin[1] + (np.arange(r0, r1) + 0.5) * spec.cell
-        c, sn = self.normals[:, 0], self.normals[:, 1]
-        b = b0[None, :] - ys[:, None] * sn[None, :]                     # (ny, n_theta)
-        right, left, flat = c > 1e-9, c < -1e-9, np.abs(c) <= 1e-9
-        xr = (b[:, right] / c[right]).min(axis=1)
-        xl = (b[:, left] / c[left]).max(axis=1)
-        rows_ok = (b[:, flat] >= 0.0).all(axis=1) & (xl <= xr)
-        if not rows_ok.any():
-            return out
-        xs = spec.origin[0] + (np.arange(c0, c1) + 0.5) * spec.cell
-        block = out[r0:r1, c0:c1]
-        block[rows_ok] = ((xs[None, :] >= xl[rows_ok, None])
-                          & (xs[None, :] <= xr[rows_ok, None]))
-        return out
 
 
 def safe_cells(in_plate: BoolArray, clearance_ok: BoolArray | None = None) -> BoolArray:
@@ -174,40 +86,80 @@ class Path:
         return float(np.hypot(*np.diff(self.waypoints, axis=0).T).sum())
 
 
-def approachable(safe: BoolArray, spec: GridSpec, start: ArrayLike, points: ArrayLike,
-                 min_progress: float | None = None, window: float | None = None) -> BoolArray:
-    """For each point: can a safe motion bring the sensor closer to it by `min_progress`
-    (default one cell)? Uses the 8-connected safe component of the start and, per point, the
-    nearest cell of that component (Euclidean distance transform), all vectorised.
-    With `window` [m], only safe cells within that box around the start are considered
-    (faster; cells reachable only through paths leaving the box count as unreachable)."""
+class ReachMap:
+    """The start's 8-connected safe component and, for every cell of a box, its nearest cell
+    of that component (one Euclidean distance transform with indices); the box is the
+    bounding box of the safe cells, the start and `cover` (e.g. the in-plate cells, which
+    hold every frontier point), so one map answers `gap` for many point sets."""
+
+    def __init__(self, safe: BoolArray, spec: GridSpec, start: ArrayLike,
+                 cover: BoolArray | None = None) -> None:
+        s = as_points(start, "start")[0]
+        si, sj = spec.index(s)
+        self.spec, self.start = spec, (int(si[0]), int(sj[0]))
+        rows, cols = np.nonzero(safe if cover is None else (safe | cover))
+        self.box = (int(min(rows.min(initial=si[0]), si[0])),
+                    int(max(rows.max(initial=si[0]), si[0])) + 1,
+                    int(min(cols.min(initial=sj[0]), sj[0])),
+                    int(max(cols.max(initial=sj[0]), sj[0])) + 1)
+        r0, r1, c0, c1 = self.box
+        block = safe[r0:r1, c0:c1].copy()
+        block[si[0] - r0, sj[0] - c0] = True
+        labels, _ = ndimage.label(block, structure=np.ones((3, 3), dtype=bool))
+        reach = labels == labels[si[0] - r0, sj[0] - c0]
+        _, (self._ni, self._nj) = ndimage.distance_transform_edt(~reach, return_indices=True)
+
+    def covers(self, points: FloatArray) -> bool:
+        pi, pj = self.spec.index(points)
+        r0, r1, c0, c1 = self.box
+        return bool(np.all((pi >= r0) & (pi < r1) & (pj >= c0) & (pj < c1)))
+
+    def gap(self, points: ArrayLike) -> FloatArray:
+        """Distance from each point to its nearest cell of the component (points inside
+        the box; GeometryError otherwise)."""
+        pts = as_points(points, "points")
+        if not self.covers(pts):
+            raise GeometryError("ReachMap.gap: a point lies outside the map's box")
+        pi, pj = self.spec.index(pts)
+        r0, _, c0, _ = self.box
+        qi, qj = self._ni[pi - r0, pj - c0] + r0, self._nj[pi - r0, pj - c0] + c0
+        spec = self.spec
+        q = np.column_stack([spec.origin[0] + (qj + 0.5) * spec.cell,
+                             spec.origin[1] + (qi + 0.5) * spec.cell])
+        return np.hypot(*(pts - q).T)
+
+
+def reach_gap(safe: BoolArray, spec: GridSpec, start: ArrayLike, points: ArrayLike,
+              window: float | None = None) -> FloatArray:
+    """For each point, its distance to the nearest cell of the start's 8-connected safe
+    component (the closest a safe motion can bring the sensor to it), via one `ReachMap`.
+    With `window` [m], only safe cells within that box around the start count (faster;
+    cells reachable only through paths leaving the box count as unreachable)."""
     s = as_points(start, "start")[0]
     pts = as_points(points, "points")
     if len(pts) == 0:
-        return np.zeros(0, dtype=bool)
-    step = spec.cell if min_progress is None else min_progress
-    si, sj = spec.index(s)
-    pi, pj = spec.index(pts)
+        return np.zeros(0)
     if window is not None:
+        si, sj = spec.index(s)
         half = int(np.ceil(window / spec.cell))
         box = np.zeros_like(safe)
         box[max(si[0] - half, 0):si[0] + half + 1, max(sj[0] - half, 0):sj[0] + half + 1] = True
         safe = safe & box
-    rows, cols = np.nonzero(safe)
-    r0 = int(min(rows.min(initial=si[0]), si[0], pi.min()))
-    r1 = int(max(rows.max(initial=si[0]), si[0], pi.max())) + 1
-    c0 = int(min(cols.min(initial=sj[0]), sj[0], pj.min()))
-    c1 = int(max(cols.max(initial=sj[0]), sj[0], pj.max())) + 1
-    window = safe[r0:r1, c0:c1].copy()
-    window[si[0] - r0, sj[0] - c0] = True
-    labels, _ = ndimage.label(window, structure=np.ones((3, 3), dtype=bool))
-    reach = labels == labels[si[0] - r0, sj[0] - c0]
-    _, (ni, nj) = ndimage.distance_transform_edt(~reach, return_indices=True)
-    qi, qj = ni[pi - r0, pj - c0] + r0, nj[pi - r0, pj - c0] + c0
-    q = np.column_stack([spec.origin[0] + (qj + 0.5) * spec.cell,
-                         spec.origin[1] + (qi + 0.5) * spec.cell])
-    progress = np.hypot(*(pts - s).T) - np.hypot(*(pts - q).T)
-    return progress >= step
+    cover = np.zeros_like(safe)
+    pi, pj = spec.index(pts)
+    cover[pi, pj] = True
+    return ReachMap(safe, spec, s, cover).gap(pts)
+
+
+def approachable(safe: BoolArray, spec: GridSpec, start: ArrayLike, points: ArrayLike,
+                 min_progress: float | None = None, window: float | None = None) -> BoolArray:
+    """For each point: can a safe motion bring the sensor closer to it by `min_progress`
+    (default one cell)? The progress is |p − s| − `reach_gap` (same `window`)."""
+    s = as_points(start, "start")[0]
+    pts = as_points(points, "points")
+    step = spec.cell if min_progress is None else min_progress
+    gap = reach_gap(safe, spec, s, pts, window)
+    return np.hypot(*(pts - s).T) - gap >= step
 
 
 _NEIGHBOURS = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, np.sqrt(2.0)), (1, -1, np.sqrt(2.0)))

@@ -152,3 +152,23 @@ def test_velocity_drive_protocol_is_structural() -> None:
             self.sent.append((0.0, 0.0))
 
     assert isinstance(Twist(), VelocityDrive)
+
+
+def test_robot_twin_reaches_goals_on_and_inside_the_sensor_reach_circle() -> None:
+    """Goals at 0–0.64 m from the centre (the sensor sits 0.32 m ahead), in any direction:
+    each is reached within 2 mm and 20 000 polls (the old twin backed up by ~0 for ever on
+    26 of these 300 goals)."""
+    rng = np.random.default_rng(0)
+    for k in range(300):
+        pose = np.r_[rng.uniform(0, 1, 2), rng.uniform(-np.pi, np.pi)]
+        robot = SimulatedRobot(pose, SimulatedClock())
+        ang = rng.uniform(-np.pi, np.pi)
+        d = rng.choice([0.0, 0.01, 0.02, 0.3, 0.32, 0.33, 0.5, 0.64]) * rng.uniform(0.9, 1.1)
+        step = np.array([np.cos(ang), np.sin(ang)])
+        goal = pose[:2] + d * step if k % 2 else robot.sensor_xy + 0.02 * step
+        robot.go_to((float(goal[0]), float(goal[1])))
+        for _ in range(20000):
+            if robot.status().state is RobotState.ARRIVED:
+                break
+        assert robot.status().state is RobotState.ARRIVED, (k, pose, goal)
+        assert np.hypot(*(robot.sensor_xy - goal)) <= 0.002

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from explorer.motion import (
-    ClearanceGrid,
     approachable,
     path_clear,
     plan_path,
     segment_clear,
 )
 from ugw_slam.geometry import Plate
+from ugw_slam.mapping.clearance import ClearanceGrid
 from ugw_slam.mapping.grid import GridSpec
 
 SPEC = GridSpec((0.0, 0.0), 0.01, (100, 100))

@@ -13,7 +13,9 @@ Poses (x, y, yaw of the robot's rotation centre, in the dataset's plate frame):
 
 - ``ground-truth`` (the thesis mode): the tracker poses /measurements/pose as given
   (vectorised; no backend object is needed); rows without a tracker pose (NaN) are skipped
-  and counted in `ProcessResult.n_skipped`;
+  and counted in `ProcessResult.n_skipped`; the first echoes pass the exploration loop's
+  echo gate (`gate_echoes`: explorer.echo_gate above the 1-Lipschitz bound of the earlier
+  ones is dropped), so a recorded exploration gives the live loop's plate estimate;
 - ``dead-reckoning`` / ``ekf`` / ``factor-graph``: the odometry increments
   u_i = (o_{i−1})⁻¹ ∘ o_i of /measurements/odometry (rows without odometry are skipped; the
   increment across a gap is exact), the first echo of each measurement, and the tracker
@@ -46,6 +48,7 @@ from ugw_slam.config import Config, MaterialConfig
 from ugw_slam.dataset import Dataset, read_dataset
 from ugw_slam.errors import ConfigError, DatasetError, SignalError
 from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.mapping.clearance import gate_echoes
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import GRID_KINDS, PlateMapper
 from ugw_slam.mapping.rectangle import RectangleEstimate
@@ -74,6 +77,7 @@ class ProcessResult:
     n_measurements: int                 # rows in the dataset
     n_skipped: int                      # rows without a pose (ground truth) or odometry
     n_echoes_detected: int
+    n_echoes_gated: int                 # first echoes the echo gate dropped (ground truth)
     rows: NDArray[np.intp]              # dataset row of each processed measurement
     times: FloatArray                   # (N,) [s]
     trajectory: FloatArray              # (N, 3) robot poses used (plate frame)
@@ -112,6 +116,7 @@ class ProcessResult:
                                else self.plate_landmark.to_json()),
             "n_measurements": self.n_measurements, "n_processed": self.n_processed,
             "n_skipped": self.n_skipped, "n_echoes_detected": self.n_echoes_detected,
+            "n_echoes_gated": self.n_echoes_gated,
             "trajectory": {"frame": "plate (dataset)", "rows": self.rows.tolist(),
                            "time": self.times.tolist(), "pose": self.trajectory.tolist(),
                            "sensor_xy": self.sensor_xy.tolist()},
@@ -209,6 +214,7 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
     offset = np.asarray(ds.meta.sensor_offset, dtype=float)
     plate_true = None if ds.ground_truth_corners is None else Plate(ds.ground_truth_corners)
     landmark = None
+    n_gated = 0
     if backend == "ground-truth":
         rows = np.flatnonzero(np.isfinite(ds.pose).all(axis=1))
         if rows.size == 0:
@@ -218,8 +224,14 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
         poses = ds.pose[rows]
         sensor_xy = sensor_position(poses, offset)
         observations = _sense(pipeline, ds, rows)
-        echoes = [o.first_echo for o in observations]
-        mapper = PlateMapper(cfg, grid_for_path(sensor_xy, echoes, cfg), grid)
+        spec = grid_for_path(sensor_xy, [o.first_echo for o in observations], cfg)
+        echoes = gate_echoes(spec, sensor_xy, [o.first_echo for o in observations],
+                             cfg.explorer.echo_gate, cfg.explorer.echo_tolerance)
+        n_gated = sum(o.first_echo is not None and e is None
+                      for o, e in zip(observations, echoes, strict=True))
+        observations = [o if o.first_echo == e else dataclasses.replace(o, first_echo=e)
+                        for o, e in zip(observations, echoes, strict=True)]
+        mapper = PlateMapper(cfg, spec, grid)
         for p, obs in zip(sensor_xy, observations, strict=True):
             mapper.update(p, obs)
     else:
@@ -232,7 +244,8 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
     return ProcessResult(
         backend=backend, grid=grid, config=cfg, estimate=mapper.estimate(),
         n_measurements=len(ds), n_skipped=len(ds) - len(rows),
-        n_echoes_detected=sum(e is not None for e in echoes), rows=rows,
+        n_echoes_detected=sum(e is not None for e in echoes) + n_gated, n_echoes_gated=n_gated,
+        rows=rows,
         times=ds.time[rows], trajectory=poses, sensor_xy=sensor_xy, echoes=echoes,
         observations=observations, mapper=mapper, plate_true=plate_true,
         plate_landmark=landmark)

@@ -16,6 +16,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
+import re  # noqa: E402
 import sys  # noqa: E402
 
 from ugw_slam.cli.common import (  # noqa: E402
@@ -39,6 +40,13 @@ SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("simulate-dataset", "ugw_slam.cli.simulate_dataset",
      "write a simulated format-v1 dataset (lawn-mower or exploration path) with tracker noise, "
      "odometry drift and model mismatch"),
+    ("stress", "explorer.cli.stress",
+     "fault-injection campaign: crashes, safety-margin violations, coverage and stop reasons "
+     "per fault scenario and strategy"),
+    ("live", "explorer.cli.live",
+     "the live loop: explore through the adapters (simulated by default), recording a dataset"),
+    ("record", "explorer.cli.record",
+     "record a dataset along a lawn-mower path or CSV goals through the adapters"),
 ]
 
 
@@ -60,9 +68,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: a value that starts with "-" but is not an option: -1,0.2 or -0.5:2 or -3e-2
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d[\d.eE+\-]*([,:x][-+]?\.?\d[\d.eE+\-]*)*$")
+
+
+def glue_negative_values(argv: list[str]) -> list[str]:
+    """`--start -1,0.2` → `--start=-1,0.2`: argparse takes a token starting with "-" for an
+    option unless it is a plain negative number, so a negative coordinate list would be
+    refused as an unknown option."""
+    out: list[str] = []
+    for token in argv:
+        if (out and out[-1].startswith("--") and "=" not in out[-1]
+                and _NEGATIVE_VALUE.match(token)):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(glue_negative_values(sys.argv[1:] if argv is None else argv))
     module = importlib.import_module(args._module)
     return run_command(module, args)
 

@@ -153,9 +153,8 @@ class SimulatedRobot:
     def _step(self) -> None:
         s = self.settings
         psi, run = self._heading_and_run()
-        if run < 0.0:  # goal inside the sensor's reach circle: back up along the heading
-            step = max(run, -s.max_speed * s.dt)
-            self.pose[:2] += step * np.array([math.cos(self.pose[2]), math.sin(self.pose[2])])
+        if run < 0.0:  # goal inside the sensor's reach circle: move the centre away from it
+            self._leave_reach_circle(-run)
             return
         turn = float(wrap_angle(psi - self.pose[2]))
         max_turn = s.max_turn_rate * s.dt
@@ -164,6 +163,24 @@ class SimulatedRobot:
             return
         step = min(run, s.max_speed * s.dt)
         self.pose[:2] += step * np.array([math.cos(psi), math.sin(psi)])
+
+    def _leave_reach_circle(self, short: float) -> None:
+        """Drive along the heading, forwards or backwards, whichever takes the centre away
+        from the goal, by `short` + 5 mm (capped by the speed); a goal beside the robot is
+        first turned to face, since driving then hardly changes the distance (driving by
+        only `short` used to leave a run of -1e-12 m and back up by nothing for ever)."""
+        s = self.settings
+        g = self._goal - self.pose[:2]
+        dist = float(np.hypot(*g))
+        heading = np.array([math.cos(self.pose[2]), math.sin(self.pose[2])])
+        along = float(g @ heading) / dist if dist > 1e-9 else -1.0
+        if abs(along) < 0.5:
+            turn = float(wrap_angle(math.atan2(g[1], g[0]) - self.pose[2]))
+            max_turn = s.max_turn_rate * s.dt
+            self.pose[2] = wrap_angle(self.pose[2] + float(np.clip(turn, -max_turn, max_turn)))
+            return
+        step = min(short + 0.005, s.max_speed * s.dt)
+        self.pose[:2] -= math.copysign(step, along) * heading
 
     def status(self) -> RobotStatus:
         goal = None if self._goal is None else (float(self._goal[0]), float(self._goal[1]))

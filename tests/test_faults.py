@@ -1,0 +1,238 @@
+"""Fault injectors (explorer/faults.py) and the loop's safety behaviour under faults
+(explorer/safeguard.py): rates over seeded draws, what each fault does, how a run ends."""
+
+import numpy as np
+import pytest
+
+from explorer.faults import (
+    JUMP_RANGE,
+    LONG_EXCESS,
+    SCENARIOS,
+    SHORT_FACTOR,
+    DaqFault,
+    EchoFault,
+    TagFault,
+    configure,
+    fault_rng,
+    inject,
+)
+from explorer.loop import STOP_ACQUISITION, STOP_MAX_DISTANCE, ExplorationRun
+from explorer.safeguard import (
+    STOP_INCONSISTENT,
+    STOP_SIGNAL_LOST,
+    STOP_TRACKER_LOST,
+    Safeguard,
+)
+from ugw_slam.config import Config
+from ugw_slam.errors import ConfigError, HardwareError
+from ugw_slam.observation import EchoObservation
+
+SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
+         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
+N = 1000
+#: 10 % over 1000 seeded draws: binomial std 0.95 %, the tolerance is > 3 std
+RATE, RATE_TOL = 0.1, 0.03
+D_TRUE = 0.3
+
+
+class FixedPipeline:
+    """Always the same observation with d* = D_TRUE."""
+
+    def __init__(self):
+        r = np.linspace(0.005, 2.0, 400)
+        self.obs = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), D_TRUE)
+        self.r_grid = r
+
+    def process(self, signal):
+        return self.obs
+
+
+def _echo_fault(kind, rate=RATE, seed=0):
+    return EchoFault(FixedPipeline(), kind, rate, fault_rng(seed, kind), lambda: D_TRUE)
+
+
+@pytest.mark.parametrize("kind", ["long", "short", "drop"])
+def test_echo_faults_fire_at_their_rate_with_the_stated_values(kind):
+    fault = _echo_fault(kind)
+    echoes = np.array([np.nan if (e := fault.process(None).first_echo) is None else e
+                       for _ in range(N)])
+    changed = np.isnan(echoes) | (echoes != D_TRUE)
+    assert fault.draws == N and fault.hits == int(changed.sum())
+    assert abs(fault.hits / N - RATE) < RATE_TOL
+    bad = echoes[changed]
+    if kind == "long":
+        assert np.all((bad >= D_TRUE + LONG_EXCESS[0]) & (bad <= D_TRUE + LONG_EXCESS[1]))
+    elif kind == "short":
+        assert np.all((bad >= D_TRUE * SHORT_FACTOR[0]) & (bad <= D_TRUE * SHORT_FACTOR[1]))
+    else:
+        assert np.all(np.isnan(bad))
+    assert fault.r_grid is fault.pipeline.r_grid        # the rest of the pipeline shows through
+
+
+def test_injectors_are_seeded_per_run_and_per_scenario():
+    a, b, c = _echo_fault("long", seed=3), _echo_fault("long", seed=3), _echo_fault("long", seed=4)
+    seq = [[f.process(None).first_echo for _ in range(200)] for f in (a, b, c)]
+    assert seq[0] == seq[1] and seq[0] != seq[2]
+    assert fault_rng(0, "tag_jump").random() != fault_rng(0, "tag_dropout").random()
+
+
+def test_tag_noise_has_the_stated_std():
+    truth = np.array([0.4, 0.3])
+    fault = TagFault(lambda: truth, "noise", 0.01, fault_rng(0, "tag_noise"))
+    err = np.array([fault() - truth for _ in range(N)])
+    assert fault.hits == N
+    np.testing.assert_allclose(err.std(axis=0), 0.01, rtol=0.1)
+    np.testing.assert_allclose(err.mean(axis=0), 0.0, atol=0.001)
+
+
+@pytest.mark.parametrize("kind", ["dropout", "jump"])
+def test_tag_dropouts_and_jumps_fire_at_their_rate(kind):
+    truth = np.array([0.4, 0.3])
+    fault = TagFault(lambda: truth, kind, RATE, fault_rng(0, kind))
+    readings = np.array([fault() for _ in range(N)])
+    if kind == "dropout":
+        hit = np.isnan(readings).any(axis=1)
+        assert np.isnan(readings[hit]).all()
+    else:
+        moved = np.hypot(*(readings - truth).T)
+        hit = moved > 0
+        assert np.all((moved[hit] >= JUMP_RANGE[0]) & (moved[hit] <= JUMP_RANGE[1]))
+    assert int(hit.sum()) == fault.hits and abs(fault.hits / N - RATE) < RATE_TOL
+    np.testing.assert_array_equal(readings[~hit], np.broadcast_to(truth, readings[~hit].shape))
+
+
+def test_daq_timeouts_and_nan_records_fire_at_their_rate():
+    record = np.ones(100)
+    timeout = DaqFault(lambda xy: record, "timeout", RATE, fault_rng(0, "daq_timeout"))
+    raised = 0
+    for _ in range(N):
+        try:
+            timeout(None)
+        except HardwareError:
+            raised += 1
+    assert raised == timeout.hits and abs(raised / N - RATE) < RATE_TOL
+    nan = DaqFault(lambda xy: record, "nan", RATE, fault_rng(0, "daq_nan"))
+    bad = np.array([np.isnan(nan(None)).any() for _ in range(N)])
+    assert int(bad.sum()) == nan.hits and abs(nan.hits / N - RATE) < RATE_TOL
+    assert np.all(record == 1.0)                          # the source record is not touched
+
+
+def test_configuration_level_scenarios_and_bad_strengths():
+    cfg = Config()
+    assert configure(cfg, "wheel_slip", 0.1).robot.slip_noise == 0.1
+    assert configure(cfg, "model_mismatch", 0.03).simulation.velocity_scale == pytest.approx(0.97)
+    assert configure(cfg, "outlier_long", 0.1) == cfg
+    with pytest.raises(ConfigError, match="scenario outlier_long: strength must be in"):
+        configure(cfg, "outlier_long", 1.5)
+    with pytest.raises(ConfigError, match="scenario tag_noise: strength must be a number"):
+        configure(cfg, "tag_noise", "loud")
+    with pytest.raises(ConfigError, match="'gremlins': unknown"):
+        configure(cfg, "gremlins", 0.1)
+    assert set(SCENARIOS) >= {"none", "outlier_long", "outlier_short", "dropped_echo",
+                              "tag_noise", "tag_dropout", "tag_jump", "daq_timeout", "daq_nan",
+                              "wheel_slip", "model_mismatch"}
+
+
+# -- the safeguard --------------------------------------------------------------------
+
+def test_pose_jump_lost_pose_and_tracker_lost():
+    sg = Safeguard(np.array([0.3, 0.3]), pose_jump_tolerance=0.04, max_pose_losses=3)
+    assert sg.check_pose([0.32, 0.3], travelled=0.02) is not None       # a plausible move
+    assert sg.check_pose([0.44, 0.3], travelled=0.04) is None           # 12 cm after 2 cm
+    assert sg.pose_jumps == 1 and sg.stop_reason() == ""
+    assert sg.check_pose([np.nan, np.nan], travelled=0.06) is None      # LOST
+    assert sg.lost_poses == 1 and sg.stop_reason() == ""
+    # after 6 cm of travel since the last accepted pose, 9 cm away is allowed (6 + 4 cm)
+    np.testing.assert_array_equal(sg.check_pose([0.41, 0.3], travelled=0.08), [0.41, 0.3])
+    for k in range(3):                       # a frozen tracker: never re-anchored
+        assert sg.check_pose([1.0, 1.0], travelled=0.10 + 0.02 * k) is None
+    assert sg.stop_reason() == STOP_TRACKER_LOST and sg.reanchors == 0
+
+
+def test_a_jump_that_passed_is_healed_by_consistent_readings():
+    # a 5 cm jump after 2 cm of travel passes (≤ 2 + 4 cm) and becomes the anchor; the true
+    # readings then look like jumps from it until REANCHOR_AGREEMENTS of them agree
+    sg = Safeguard(np.array([0.0, 0.0]), pose_jump_tolerance=0.04)
+    assert sg.check_pose([0.02, 0.05], travelled=0.02) is not None     # true (0.02, 0)
+    truth = [[0.04 + 0.02 * k, -0.10] for k in range(4)]               # the robot drives on
+    accepted = [sg.check_pose(p, travelled=0.04 + 0.02 * k) for k, p in enumerate(truth)]
+    assert [a is None for a in accepted] == [True, True, False, False]
+    assert sg.reanchors == 1 and sg.pose_jumps == 2
+    np.testing.assert_array_equal(sg.last_xy, truth[-1])
+
+
+def test_inconsistent_estimate_from_rejected_echoes_and_jumps():
+    sg = Safeguard(np.zeros(2), window=10, max_rejected_echo_share=0.5, max_rejected_echoes=100)
+    for k in range(10):
+        sg.note_echo(k >= 5)                 # 5 of 10 rejected: not above the share
+    assert sg.stop_reason() == ""
+    sg.note_echo(True)                       # 6 of the last 10
+    assert sg.stop_reason() == STOP_INCONSISTENT
+    sg = Safeguard(np.zeros(2), window=100, max_rejected_echoes=3)
+    for rejected in (True, True, False, True, True):
+        sg.note_echo(rejected)
+    assert sg.stop_reason() == ""            # never 3 in a row
+    sg.note_echo(True)
+    assert sg.stop_reason() == STOP_INCONSISTENT
+    sg = Safeguard(np.zeros(2), window=4, max_pose_jump_share=0.5, max_pose_losses=100)
+    for k in range(4):
+        sg.check_pose([1.0, 0.0] if k % 2 else [0.0, 0.0], travelled=0.0)
+    assert sg.stop_reason() == ""            # 2 jumps in 4
+    sg.check_pose([1.0, 0.0], travelled=0.0)
+    assert sg.stop_reason() == STOP_INCONSISTENT
+
+
+def test_a_pose_jump_is_not_mapped():
+    run = ExplorationRun(Config().replace(**SMALL), None, None)
+    assert run.measure() == ""
+    before = run.mapper.probability.copy()
+    est = run.sensor_est.copy()
+    true_xy = run.robot.sensor_xy
+    run.tracked_sensor = lambda: true_xy + np.array([0.10, 0.0])
+    assert run.measure() == ""
+    assert run.safeguard.pose_jumps == 1
+    np.testing.assert_array_equal(run.sensor_est, est)
+    np.testing.assert_array_equal(run.mapper.probability, before)
+    assert len(run.trace["distance_m"]) == 2                 # the measurement is in the trace
+
+
+def _faulty_run(name, strength, max_distance=0.4, seed=0, **overrides):
+    cfg = configure(Config().replace(seed=seed, **SMALL, **overrides,
+                                     **{"explorer.max_distance": max_distance}), name, strength)
+    run = ExplorationRun(cfg, None, None)
+    return run, inject(run, name, strength, seed)
+
+
+def test_daq_timeouts_are_retried_then_stop_the_run():
+    run, fault = _faulty_run("daq_timeout", 1.0)
+    result = run.run(False)
+    assert result.stopped_because == STOP_ACQUISITION and result.steps == 0
+    assert len(run.acquisition_faults) == fault.hits == 4        # 1 attempt + 3 retries
+    run, fault = _faulty_run("daq_timeout", 0.4)
+    result = run.run(False)
+    assert fault.hits > 0 and result.stopped_because in (STOP_ACQUISITION, STOP_MAX_DISTANCE)
+    assert len(run.acquisition_faults) == fault.hits
+
+
+def test_nan_records_are_lost_measurements_and_the_run_goes_on():
+    run, fault = _faulty_run("daq_nan", 0.3)
+    result = run.run(False)
+    assert result.stopped_because == STOP_MAX_DISTANCE
+    assert fault.hits > 0 and run.safeguard.lost_records == fault.hits
+    assert "NaN or inf at sample" in run.safeguard.last_signal_error
+    assert sum(e is None for e in result.echo_m) >= fault.hits
+    assert result.coverage[-1] > 0.2
+    # nothing mapped: the run stops after max_lost_records (here below the 3 bootstrap
+    # measurements, after which a run without any in-plate cell has no frontier)
+    run, fault = _faulty_run("daq_nan", 1.0, **{"explorer.max_lost_records": 2})
+    result = run.run(False)
+    assert result.stopped_because == STOP_SIGNAL_LOST
+    assert result.steps == 1 and not run.mapper.in_plate.any()   # the stopping one is not traced
+
+
+def test_a_tracker_that_keeps_jumping_stops_the_run():
+    run, fault = _faulty_run("tag_jump", 1.0, **{"explorer.max_pose_losses": 2})
+    result = run.run(False)
+    assert result.stopped_because == STOP_TRACKER_LOST
+    assert run.safeguard.pose_jumps == fault.hits == run.config.explorer.max_pose_losses
+    assert not run.mapper.in_plate.any()
