@@ -74,7 +74,7 @@ class Safeguard:
     pose_jumps: int = 0
     consecutive_lost_records: int = 0
     consecutive_pose_losses: int = 0
-    max_rejected_echoes: int = 5
+    max_rejected_echoes: int = 10
     consecutive_rejected_echoes: int = 0
     reanchors: int = 0
     last_signal_error: str = ""

@@ -204,7 +204,7 @@ class ExplorerConfig(_Section):
     max_lost_records: int = _num(5, 1, 100_000,
                                  doc="consecutive unprocessable records before the run stops "
                                      "(signal_lost)")
-    max_rejected_echoes: int = _num(5, 1, 100_000,
+    max_rejected_echoes: int = _num(10, 1, 100_000,
                                     doc="consecutive rejected first echoes before the run "
                                         "stops (inconsistent_estimate)")
     consistency_window: int = _num(20, 1, 100_000,
