@@ -44,6 +44,8 @@ from ugw_slam.config import ExplorerConfig
 from ugw_slam.errors import SignalError
 from ugw_slam.observation import EchoObservation
 
+_DEFAULTS = ExplorerConfig()
+
 FloatArray = NDArray[np.float64]
 
 STOP_SIGNAL_LOST = "signal_lost"
@@ -62,19 +64,20 @@ class Safeguard:
     """The checks of the module docstring for one run; `stop_reason` says when to stop."""
 
     last_xy: FloatArray                   # last accepted sensor position (world frame)
-    pose_jump_tolerance: float = 0.04
-    max_pose_losses: int = 5
-    max_lost_records: int = 5
-    window: int = 20
-    max_rejected_echo_share: float = 0.75
-    max_pose_jump_share: float = 0.5
+    # the bounds default to the explorer section's (one source: ugw_slam.config)
+    pose_jump_tolerance: float = _DEFAULTS.pose_jump_tolerance
+    max_pose_losses: int = _DEFAULTS.max_pose_losses
+    max_lost_records: int = _DEFAULTS.max_lost_records
+    window: int = _DEFAULTS.consistency_window
+    max_rejected_echo_share: float = _DEFAULTS.max_rejected_echo_share
+    max_pose_jump_share: float = _DEFAULTS.max_pose_jump_share
     last_travel: float = 0.0              # sensor path length at the last accepted pose
     lost_records: int = 0
     lost_poses: int = 0
     pose_jumps: int = 0
     consecutive_lost_records: int = 0
     consecutive_pose_losses: int = 0
-    max_rejected_echoes: int = 10
+    max_rejected_echoes: int = _DEFAULTS.max_rejected_echoes
     consecutive_rejected_echoes: int = 0
     reanchors: int = 0
     last_signal_error: str = ""

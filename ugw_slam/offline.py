@@ -224,11 +224,11 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
         poses = ds.pose[rows]
         sensor_xy = sensor_position(poses, offset)
         observations = _sense(pipeline, ds, rows)
-        spec = grid_for_path(sensor_xy, [o.first_echo for o in observations], cfg)
-        echoes = gate_echoes(spec, sensor_xy, [o.first_echo for o in observations],
-                             cfg.explorer.echo_gate, cfg.explorer.echo_tolerance)
-        n_gated = sum(o.first_echo is not None and e is None
-                      for o, e in zip(observations, echoes, strict=True))
+        detected = [o.first_echo for o in observations]
+        spec = grid_for_path(sensor_xy, detected, cfg)
+        echoes = gate_echoes(spec, sensor_xy, detected, cfg.explorer.echo_gate,
+                             cfg.explorer.echo_tolerance)
+        n_gated = sum(d is not None and e is None for d, e in zip(detected, echoes, strict=True))
         observations = [o if o.first_echo == e else dataclasses.replace(o, first_echo=e)
                         for o, e in zip(observations, echoes, strict=True)]
         mapper = PlateMapper(cfg, spec, grid)
