@@ -183,7 +183,8 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     margin plus 3 cells, since a frontier goal lies about that far outside the safe cells);
     otherwise Dijkstra over the safe cells coarsened by
     `coarsen`, followed by line-of-sight shortening. If the goal is not reachable, the path
-    ends at the reachable coarse cell nearest to the goal; None if that is the start itself.
+    ends at the reachable coarse cell nearest to the goal; if that is the start itself, the
+    search is repeated on the fine cells, and None if it is the start there too.
     """
     s = as_points(start, "start")[0]
     g = as_points(goal, "goal")[0]
@@ -223,7 +224,9 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     gap = np.where(reachable, np.hypot(*(centres - g).T), np.inf)
     target = int(np.argmin(gap))
     if target == start_id:
-        return None
+        # a thin safe strip (a sensor held near an edge) has no coarse cell; the fine grid
+        # may still connect it (factor-graph seed 2 stopped at 50 % for want of this)
+        return None if coarsen == 1 else plan_path(safe, spec, s, g, 1, tail)
     chain = [target]
     while chain[-1] != start_id:
         chain.append(int(pred[chain[-1]]))

@@ -56,6 +56,20 @@ def test_unreachable_goal_ends_at_the_closest_safe_cell():
     assert plan_path(stuck, SPEC, (0.305, 0.305), (0.9, 0.9)) is None
 
 
+def test_a_thin_strip_without_coarse_cells_is_searched_on_the_fine_cells():
+    """A sensor in a one-cell-wide strip (held at the margin near an edge) that leads round a
+    corner to a large region: no 2×2 coarse cell is safe along the strip, the fine search
+    still finds the way (factor-graph seed 2 stopped at 50 % coverage without it)."""
+    safe = np.hypot(X - 0.7, Y - 0.5) <= 0.2                  # the region, right
+    safe[80, 15:56] = True                                    # the strip at y = 0.805 ...
+    safe[50:81, 55] = True                                    # ... then down into the region
+    start, goal = (0.155, 0.805), (0.95, 0.5)
+    assert not segment_clear(safe, SPEC, start, goal)
+    path = plan_path(safe, SPEC, start, goal)
+    assert path is not None and path_clear(safe, SPEC, path.waypoints)
+    assert np.hypot(*(path.waypoints[-1] - np.array(goal))) < 0.06  # at the region's rim
+
+
 def test_clearance_is_a_lower_bound_of_the_edge_distance():
     plate = Plate.rectangle(0.8, 0.6, 0.0, (0.1, 0.2))
     grid = ClearanceGrid(SPEC)
