@@ -69,13 +69,18 @@ from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajecto
 from ugw_slam.config import Config
 from ugw_slam.errors import ConfigError, HardwareError
 from ugw_slam.geometry import Plate, plate_to_world, rotation, sensor_position
-from ugw_slam.mapping.clearance import ClearanceGrid, admits
+from ugw_slam.mapping.clearance import ClearanceGrid, Verdict, start_order
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
 
 STOP_NO_VALID = "no_valid_frontier"
+#: before a stop for want of a valid frontier, measurements taken again in place when an echo
+#: was rejected (dropped, or it retracted disks) since the last plan: a too-short echo takes
+#: back the newest disks of the hull, and the safe region it leaves may hold no way on (with
+#: 10 % too-short echoes, 1 of 12 runs stopped so at the start, at 6 % coverage)
+RECHECKS = 3
 STOP_MAX_DISTANCE = "max_distance"
 STOP_OFF_PLATE = "sensor_off_plate"
 STOP_OFF_GRID = "estimate_off_grid"
@@ -274,6 +279,8 @@ class ExplorationRun:
                                        "sensor_xy": [], "echo_m": []}
         self.replans = 0
         self.rejected = 0
+        # the start measurements, held back from the maps until all were taken (`run`)
+        self._held: list[tuple[FloatArray, EchoObservation]] | None = None
         self.margin = safety_margin(config)
         self._safe: NDArray[np.bool_] | None = None
         self._reach: tuple[NDArray[np.bool_], FloatArray, ReachMap] | None = None
@@ -330,13 +337,10 @@ class ExplorationRun:
             tracked = self.safeguard.check_pose(self.tracked_sensor(), self.travelled)
             mapped = mapped and tracked is not None  # a LOST pose or a jump is not mapped
             self.sensor_est = self.sensor_est if tracked is None else tracked
-        if mapped:
-            rejected = self.rejected
-            obs = self.gate(raw)
-            self.mapper.update(self.sensor_est, obs)
-            self.rejected += self.clearance.update(self.sensor_est, obs.first_echo)
-            self.safeguard.note_echo(self.rejected > rejected)
-            self._safe = None
+        if mapped and self._held is not None:
+            self._held.append((self.sensor_est.copy(), raw))
+        elif mapped:
+            self._map(self.sensor_est, raw, self.verdict(self.sensor_est, raw))
         stop = self.safeguard.stop_reason()
         if stop:
             return stop
@@ -466,14 +470,29 @@ class ExplorationRun:
         rot, true_xy, est_xy = self._frame
         return rot.T @ (point - est_xy) + true_xy
 
-    def gate(self, obs: EchoObservation) -> EchoObservation:
-        """Drop a first echo that contradicts earlier ones (the edge distance is 1-Lipschitz:
-        e(s) ≤ d*_k + |s − s_k|); the mapper then sees "no echo" for this measurement."""
-        if admits(self.clearance, self.sensor_est, obs.first_echo,
-                  self.config.explorer.echo_gate):
-            return obs
-        self.rejected += 1
-        return dataclasses.replace(obs, first_echo=None)
+    def verdict(self, xy: FloatArray, obs: EchoObservation) -> Verdict:
+        """The echo gate on one first echo (`ClearanceGrid.offer`: the edge distance is
+        1-Lipschitz, e(s) ≤ d*_k + |s − s_k|)."""
+        return self.clearance.offer(xy, obs.first_echo, self.config.explorer.echo_gate)
+
+    def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict) -> None:
+        """Map one measurement as the gate judged it: the mapper sees "no echo" for a first
+        echo dropped or disputed; dropped echoes and retracted disks count as rejected."""
+        if verdict.mapped != obs.first_echo:
+            obs = dataclasses.replace(obs, first_echo=verdict.mapped)
+        self.mapper.update(xy, obs)
+        self.rejected += verdict.dropped + verdict.retracted
+        self.safeguard.note_echo(verdict.dropped or verdict.retracted > 0)
+        self._safe = None
+
+    def _map_start(self, held: list[tuple[FloatArray, EchoObservation]]) -> None:
+        """Map the start measurements, held back until all were taken: the gate hears them
+        in `start_order` (a too-short or too-long first echo would otherwise be the only
+        voter on the next ones), the mapper gets them in the order taken."""
+        order = start_order([obs.first_echo for _, obs in held])
+        verdicts = {k: self.verdict(*held[k]) for k in order}
+        for k, (xy, obs) in enumerate(held):
+            self._map(xy, obs, verdicts[k])
 
     def safe(self) -> NDArray[np.bool_]:
         """Cells the sensor may cross now (cached until the next measurement)."""
@@ -638,22 +657,37 @@ class ExplorationRun:
         ex = self.config.explorer
         bar = tqdm(total=ex.max_distance, unit="m", disable=not progress, leave=False,
                    bar_format="{desc} {n:.2f}/{total:.0f} m [{elapsed}] {postfix}")
+        self._held = []
         stopped = self.measure()
         for _ in range(ex.bootstrap_measurements - 1):
+            if stopped:
+                break
+            stopped = self.measure()
+        held, self._held = self._held, None
+        self._map_start(held)
+        if not stopped:
+            stopped = self.safeguard.stop_reason()
+        for _ in range(ex.bootstrap_measurements):  # no echo yet: listen again in place
             if stopped or self.mapper.in_plate.any():
                 break
             stopped = self.measure()
         need_plan, goal, waypoints, since_plan = True, None, [], 0.0
         timed, before = False, None   # replanning only for s_exp; the goal before this one
+        rechecks, planned = 0, 0      # measurements in place; rejected echoes at the last plan
         while not stopped:
             if self.travelled >= ex.max_distance - 1e-9:
                 stopped = STOP_MAX_DISTANCE
                 break
             if need_plan:
                 plan = self.replan()
+                if plan == STOP_NO_VALID and rechecks < RECHECKS and self.rejected > planned:
+                    rechecks += 1     # see RECHECKS
+                    stopped = self.measure()
+                    continue
                 if isinstance(plan, str):
                     stopped = plan
                     break
+                rechecks, planned = 0, self.rejected
                 since_plan, need_plan = 0.0, False
                 if timed and self._flips_back(plan[0], before):
                     timed = False  # keep going to the current goal (see _flips_back)

@@ -7,19 +7,106 @@ import pytest
 
 from explorer.loop import ExplorationRun
 from ugw_slam.config import Config
-from ugw_slam.mapping.clearance import ClearanceGrid, admits, gate_echoes
+from ugw_slam.mapping.clearance import ClearanceGrid, gate_echoes, start_order
 from ugw_slam.mapping.grid import GridSpec
 
 SPEC = GridSpec((0.0, 0.0), 0.01, (100, 100))
+GATE = 0.03
+
+
+def offered(echoes: list[float], step: float = 0.02, x0: float = 0.2) -> list:
+    """Verdicts on echoes taken every `step` along y = 0.5 from x0, in order."""
+    grid = ClearanceGrid(SPEC, tolerance=0.02)
+    return [grid.offer([x0 + k * step, 0.5], e, GATE) for k, e in enumerate(echoes)]
 
 
 def test_gate_drops_an_echo_above_the_lipschitz_bound() -> None:
-    grid = ClearanceGrid(SPEC)
-    grid.update([0.5, 0.5], 0.20)
-    # 5 cm away the edge can be at most 0.25 m away; the gate allows 3 cm on top
-    assert admits(grid, [0.55, 0.5], 0.279, gate=0.03)
-    assert not admits(grid, [0.55, 0.5], 0.281, gate=0.03)
-    assert admits(grid, [0.55, 0.5], None, gate=0.03)
+    for echo, dropped in ((0.279, False), (0.281, True)):
+        grid = ClearanceGrid(SPEC)
+        grid.update([0.5, 0.5], 0.20)
+        # 5 cm away the edge can be at most 0.25 m away; the gate allows 3 cm on top
+        verdict = grid.offer([0.55, 0.5], echo, gate=GATE)
+        assert verdict.dropped is dropped and (verdict.mapped is None) is dropped
+    assert ClearanceGrid(SPEC).offer([0.55, 0.5], None, gate=GATE).mapped is None
+
+
+def test_a_too_long_echo_among_true_ones_is_dropped() -> None:
+    """Moving away from an edge at x = 0 (the edge distance is x): 10 cm too long at x = 0.3
+    is above the bound d*_k + |s − s_k| + gate of every earlier echo."""
+    xs = 0.2 + 0.02 * np.arange(10)
+    echoes = list(xs)
+    echoes[5] += 0.10
+    verdicts = offered(echoes)
+    assert verdicts[5].dropped
+    assert all(v.mapped == pytest.approx(x)
+               for k, (v, x) in enumerate(zip(verdicts, xs, strict=True)) if k != 5)
+
+
+def test_one_too_short_echo_does_not_veto_the_true_ones_after_it() -> None:
+    """With the bound of every earlier echo, d* = 0.15 at x = 0.3 would have dropped every
+    true echo after it while the sensor moves away from the edge (x > 0.15 + |x − 0.3| + 3 cm
+    for all x > 0.3). Here the gate asks the nearest echoes: the short one is disputed as
+    too short (not mapped) and takes no part in the upper bound, the true ones are mapped."""
+    xs = 0.2 + 0.02 * np.arange(20)
+    echoes = list(xs)
+    echoes[5] = 0.15
+    verdicts = offered(echoes)
+    assert verdicts[5].mapped is None and not verdicts[5].dropped
+    assert all(v.mapped == pytest.approx(x)
+               for k, (v, x) in enumerate(zip(verdicts, xs, strict=True)) if k != 5)
+
+
+def test_a_run_of_far_edge_echoes_does_not_out_vote_the_true_one_after_it() -> None:
+    """Near an edge the nearest echo may be missed and a farther edge heard for several
+    measurements in a row (consistent with each other). Those are dropped or disputed, the
+    true echo after them is mapped, and a far-edge echo after that is dropped again."""
+    xs = 0.2 + 0.02 * np.arange(14)
+    echoes = list(xs)
+    for k in range(6, 10):
+        echoes[k] = 0.60 - 0.02 * (k - 6)       # a farther edge, approached
+    verdicts = offered(echoes)
+    assert all(v.mapped is None for v in verdicts[6:10])
+    assert verdicts[10].mapped == pytest.approx(xs[10])
+    assert verdicts[11].mapped == pytest.approx(xs[11])
+    grid = ClearanceGrid(SPEC, tolerance=0.02)
+    for k, e in enumerate(echoes[:12]):
+        grid.offer([0.2 + 0.02 * k, 0.5], e, GATE)
+    assert grid.offer([0.2 + 0.02 * 12, 0.5], 0.56, GATE).dropped
+
+
+def test_a_run_of_dropped_echoes_does_not_crowd_out_the_true_ones() -> None:
+    """Closer than the blind range the nearest echo vanishes and the detector hears a
+    farther edge, measurement after measurement, consistent with each other. Dropped echoes
+    take no part in the bound, so the run stays dropped however long it lasts (asked, the
+    dropped ones filled the nearest echoes and let the fifth miss in)."""
+    xs = 0.2 + 0.02 * np.arange(18)
+    echoes = [*xs[:6], *[0.60] * 12]            # a farther edge, parallel to the path
+    verdicts = offered(echoes)
+    assert all(v.dropped for v in verdicts[6:])
+
+
+def test_a_clipped_disk_is_retracted_by_its_echo_as_heard() -> None:
+    """A too-long echo within the gate is clipped to the bound d_0 + |s − s_0| before it
+    enters the hull; the next echo is tested against the echo heard, not the clipped disk:
+    0.25 > 0.20 + 0.02 + 2 · 0.005 retracts it, although 0.23 (clipped) would pass."""
+    grid = ClearanceGrid(SPEC, tolerance=0.005)
+    grid.update([0.50, 0.5], 0.20)
+    verdict = grid.offer([0.53, 0.5], 0.25, GATE)
+    assert verdict.mapped == pytest.approx(0.25) and verdict.retracted == 0
+    assert grid.clearance([[0.53, 0.5]])[0] == pytest.approx(0.23 - 0.005, abs=0.002)
+    assert grid.offer([0.55, 0.5], 0.20, GATE).retracted == 1
+    assert grid.clearance([[0.53, 0.5]])[0] == pytest.approx(0.20 - 0.005, abs=0.002)
+
+
+def test_the_start_measurements_are_heard_median_first() -> None:
+    assert start_order([0.077, 0.2, 0.201]) == [1, 2, 0]
+    assert start_order([None, 0.5, 0.2, 0.21]) == [3, 2, 1, 0]
+    assert start_order([None, None]) == [0, 1]
+    # a too-short first echo at the start, then two true ones at the same position
+    xy = np.full((3, 2), 0.5)
+    assert gate_echoes(SPEC, xy, [0.077, 0.2, 0.201], GATE, 0.02, start=3) == [None, 0.2, 0.201]
+    # heard in the order taken, the short one would be the only voter on the next one
+    assert gate_echoes(SPEC, xy, [0.077, 0.2, 0.201], GATE, 0.02, start=1)[1] is None
 
 
 def test_a_too_long_echo_is_retracted_by_the_next_one() -> None:
@@ -44,18 +131,17 @@ def test_gate_echoes_replays_the_loop_decisions() -> None:
                               "explorer.echo_gate": 0.0, "seed": 3})
     run = ExplorationRun(cfg, None, None)
     seen: list[tuple[np.ndarray, float | None, float | None]] = []
-    gate = run.gate
+    map_one = run._map
 
-    def recording_gate(obs):  # type: ignore[no-untyped-def]
-        out = gate(obs)
-        seen.append((run.sensor_est.copy(), obs.first_echo, out.first_echo))
-        return out
+    def recording_map(xy, obs, verdict):  # type: ignore[no-untyped-def]
+        seen.append((xy.copy(), obs.first_echo, verdict.mapped))
+        map_one(xy, obs, verdict)
 
-    run.gate = recording_gate  # type: ignore[method-assign]
+    run._map = recording_map  # type: ignore[method-assign]
     run.run(progress=False)
     xy = np.array([s[0] for s in seen])
     replay = gate_echoes(run.spec, xy, [s[1] for s in seen], cfg.explorer.echo_gate,
-                         cfg.explorer.echo_tolerance)
+                         cfg.explorer.echo_tolerance, cfg.explorer.bootstrap_measurements)
     assert replay == [s[2] for s in seen]
     assert sum(s[1] is not None and s[2] is None for s in seen) >= 1  # the gate did act
 

@@ -194,7 +194,8 @@ class ExplorerConfig(_Section):
     outside_threshold: float = _num(0.8, 0.5, 1.0,
                                     doc="grid value above which a cell is known outside")
     bootstrap_measurements: int = _num(3, 1, 100,
-                                       doc="measurements at the start until a cell is in-plate")
+                                       doc="measurements at the start, mapped together: the echo "
+                                           "gate hears the one nearest their median first")
     pose_jump_tolerance: float = _num(0.04, 0.0, 10.0, lo_open=True,
                                       doc="reject a tracker position farther than the travel "
                                           "since the last accepted one plus this [m]")

@@ -227,7 +227,7 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
         detected = [o.first_echo for o in observations]
         spec = grid_for_path(sensor_xy, detected, cfg)
         echoes = gate_echoes(spec, sensor_xy, detected, cfg.explorer.echo_gate,
-                             cfg.explorer.echo_tolerance)
+                             cfg.explorer.echo_tolerance, cfg.explorer.bootstrap_measurements)
         n_gated = sum(d is not None and e is None for d, e in zip(detected, echoes, strict=True))
         observations = [o if o.first_echo == e else dataclasses.replace(o, first_echo=e)
                         for o, e in zip(observations, echoes, strict=True)]

@@ -1,14 +1,15 @@
 """The clearance bound: what the first echoes alone prove about the distance to the edges.
 
 `ClearanceGrid` keeps the convex hull of the echo disks (a lower bound of the edge distance,
-used by the explorer's safe motion) and the 1-Lipschitz upper bound that gates too-long
-first echoes; `gate_echoes` replays that gate over a recorded run, so offline processing
-drops the same echoes as the exploration loop did.
+used by the explorer's safe motion) and the 1-Lipschitz upper bounds of the nearest echoes
+heard, which gate too-long first echoes (`offer`); `gate_echoes` replays that gate over a
+recorded run, so offline processing drops the same echoes as the exploration loop did.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +23,27 @@ BoolArray = NDArray[np.bool_]
 #: the newest disks a later echo may still retract: 5 measurements, 10 cm of travel at the
 #: default Δ (a missed nearest echo near a mid-line lasted 4 measurements, proposed seed 39)
 PROBATION = 5
+#: the gate asks the NEIGHBOURS echoes nearest to the sensor that were folded into K (see
+#: `upper_bound`, `lower_bound`): a new echo that QUORUM of them bound from above is
+#: dropped, one that fewer (but some) do, or that QUORUM of them bound from below, is
+#: disputed: it enters K (clipped), the maps do not get it. With every echo kept asked and
+#: one enough to drop, a single too-short echo vetoed all true ones after it for as long as
+#: the sensor moved away from the edge (median coverage 6.6 % at 10 % too-short echoes);
+#: mapped, a too-short echo at the start drew an edge ring around the sensor that left no
+#: valid frontier
+NEIGHBOURS = 6
+QUORUM = 2
+#: how an echo was heard (`ClearanceGrid.hear`): mapped, disputed as too short or too long,
+#: dropped
+HEARD_OK, HEARD_SHORT, HEARD_LONG, HEARD_DROPPED = 0.0, 1.0, 2.0, 3.0
+
+
+class Verdict(NamedTuple):
+    """What the echo gate made of one first echo (`ClearanceGrid.offer`)."""
+
+    mapped: float | None     # the echo the maps get: None when dropped or disputed
+    dropped: bool            # QUORUM of the nearest echoes heard contradict it
+    retracted: int           # probation disks it showed too long
 
 
 class ClearanceGrid:
@@ -37,8 +59,9 @@ class ClearanceGrid:
     with h the support function of K, kept on `n_theta` directions. Unlike the single-disk
     bound max_k (d*_k − |x − s_k|), it is tight along a straight edge, so the sensor may
     travel parallel to an edge at the margin. The echoes also bound the distance from above,
-    e(x) ≤ min_k (d*_k + |x − s_k|); a new echo above that bound at its own position
-    contradicts earlier ones and is clipped to it (the lower statement is the safe one).
+    e(x) ≤ d*_k + |x − s_k| for each k; a new echo above the least of these bounds over the
+    NEIGHBOURS echoes heard nearest to it is clipped to it before it enters K (the lower
+    statement is the safe one); the gate (`offer`) asks the same echoes for a quorum.
     Echoes may be overestimated by a few mm (up to ~2 cm near corners, where the crosstalk
     window shapes the nearest echo): each disk is shrunk by `tolerance` before it enters K.
     """
@@ -51,46 +74,124 @@ class ClearanceGrid:
         theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
         self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
         self.support = np.full(n_theta, -np.inf)
-        # echo disks (s_k, d*_k) in a buffer that doubles when full; the first `_n` rows are in use
-        self._disks = np.empty((64, 3))
+        # echo disks (s_k, d*_k clipped, d*_k as heard) in a buffer that doubles when full;
+        # the first `_n` rows are in use
+        self._disks = np.empty((64, 4))
         self._n = 0
+        # every echo heard (s_k, d*_k as detected, how: HEARD_*), in a doubling buffer
+        self._heard = np.empty((64, 4))
+        self._n_heard = 0
 
-    def upper_bound(self, point: ArrayLike) -> float:
-        """min_k (d*_k + |x − s_k|) at one point (+inf before the first echo)."""
-        if not self._n:
-            return float("inf")
+    def _nearest(self, point: ArrayLike, kinds: tuple[float, ...]) -> tuple[FloatArray,
+                                                                             FloatArray]:
+        """d*_k and |x − s_k| for the NEIGHBOURS echoes heard as one of `kinds` nearest
+        to x."""
         p = as_points(point, "point")[0]
-        disks = self._disks[:self._n]
-        d = np.hypot(disks[:, 0] - p[0], disks[:, 1] - p[1])
-        return float(np.min(disks[:, 2] + d))
+        heard = self._heard[:self._n_heard]
+        heard = heard[np.isin(heard[:, 3], kinds)]
+        d = np.hypot(heard[:, 0] - p[0], heard[:, 1] - p[1])
+        if len(d) > NEIGHBOURS:
+            near = np.argpartition(d, NEIGHBOURS - 1)[:NEIGHBOURS]
+            heard, d = heard[near], d[near]
+        return heard[:, 2], d
 
-    def update(self, sensor_xy: ArrayLike, first_echo: float | None) -> int:
-        """Fold in one measurement; a missing echo (None) says nothing and is skipped.
+    def upper_bound(self, point: ArrayLike, quorum: int = 1) -> float:
+        """The `quorum`-th smallest d*_k + |x − s_k| over the NEIGHBOURS echoes nearest to x
+        that were folded into K and not found too short (of n such, at most the ⌈n/2⌉-th);
+        quorum 1 gives their least bound. +inf without one. The disputed too-long ones vote:
+        true echoes after a too-short one that was mapped are disputed, and they must
+        out-vote it as the sensor moves on (three too-short echoes in a row, one mapped, seed
+        7). The dropped ones do not: a run of them (an edge in the blind range, its echo
+        missed, 3 % velocity mismatch, seed 32) crowded the true echoes out and let the next
+        miss in, 0.8 cm off the plate."""
+        echo, d = self._nearest(point, (HEARD_OK, HEARD_LONG))
+        if not len(echo):
+            return float("inf")
+        q = min(quorum, (len(echo) + 1) // 2)
+        return float(np.partition(echo + d, q - 1)[q - 1])
 
-        The newest `probation` disks stay on probation: a new echo that shows one of them too
-        long for a 1-Lipschitz edge distance, d_k > d + |s − s_k| + 2·tolerance, retracts it
-        (a run of too-long echoes that passed the gate, typically a farther edge heard for a
-        missed nearest one while the sensor crosses a mid-line, would otherwise widen K
-        beyond the plate for good). Returns the number of disks retracted."""
+    def lower_bound(self, point: ArrayLike, quorum: int = 1) -> float:
+        """The `quorum`-th largest d*_k − |x − s_k| over the NEIGHBOURS mapped echoes
+        nearest to x: the edge distance at x that `quorum` of them agree it is at least;
+        −inf with fewer. Only mapped echoes vote: a run of too-long echoes, a farther edge
+        heard for a missed nearest one, would otherwise out-vote the true one after it, and
+        a single voter, a too-long first echo, all the true ones."""
+        echo, d = self._nearest(point, (HEARD_OK,))
+        if len(echo) < quorum:
+            return float("-inf")
+        return float(-np.partition(-(echo - d), quorum - 1)[quorum - 1])
+
+    def hear(self, sensor_xy: ArrayLike, first_echo: float | None,
+             how: float = 0.0) -> None:
+        """Log an echo for the gate as it was heard (HEARD_*): only mapped ones take part
+        in the lower bound, all but the too-short ones in the upper bound."""
+        if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
+            return
+        if self._n_heard == len(self._heard):
+            self._heard = np.concatenate([self._heard, np.empty_like(self._heard)])
+        s = as_points(sensor_xy, "sensor_xy")[0]
+        self._heard[self._n_heard] = (s[0], s[1], first_echo, how)
+        self._n_heard += 1
+
+    def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float) -> Verdict:
+        """The echo gate, then the update. A first echo more than `gate` above the bound that
+        QUORUM of the nearest echoes heard agree on contradicts them and is dropped; one
+        above their least bound only, or more than `gate` below the lower bound QUORUM of
+        them agree on, is disputed: folded in (`update`: it clips, retracts and widens K as
+        any echo, since a too-short echo and the true one after a run of too-long ones look
+        alike), not mapped, and a too-short one takes no part in the upper bound (it would
+        clip the true echoes after it) and retracts nothing (`update` with `defer`); any
+        other is folded in and mapped. It is heard either way."""
+        if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
+            return Verdict(first_echo, False, 0)
+        if first_echo > self.upper_bound(sensor_xy, QUORUM) + gate:
+            self.hear(sensor_xy, first_echo, HEARD_DROPPED)
+            return Verdict(None, True, 0)
+        if first_echo < self.lower_bound(sensor_xy, QUORUM) - gate:
+            how = HEARD_SHORT
+        elif first_echo > self.upper_bound(sensor_xy) + gate:
+            how = HEARD_LONG
+        else:
+            how = HEARD_OK
+        retracted = self.update(sensor_xy, first_echo, how, defer=how == HEARD_SHORT)
+        return Verdict(first_echo if how == HEARD_OK else None, False, retracted)
+
+    def update(self, sensor_xy: ArrayLike, first_echo: float | None,
+               how: float = HEARD_OK, defer: bool = False) -> int:
+        """Fold in one measurement (heard as `hear` does); a missing echo (None) says
+        nothing and is skipped.
+
+        The newest `probation` disks stay on probation: a new echo that shows the echo of
+        one of them too long for a 1-Lipschitz edge distance, d_k > d + |s − s_k| +
+        2·tolerance, retracts it (a run of too-long echoes that passed the gate, typically a
+        farther edge heard for a missed nearest one while the sensor crosses a mid-line,
+        would otherwise widen K beyond the plate for good). The echo as heard is tested, not
+        the disk clipped from it: clipped, a missed corner echo 8 cm too long (3 % velocity
+        mismatch, seed 32) kept a disk 5 cm too large, just inside the test's slack. With
+        `defer` (an echo the gate found too short) nothing is retracted: one too-short echo
+        2 cm from the start took back all three start disks and stopped the run. Returns the
+        number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return 0
         s = as_points(sensor_xy, "sensor_xy")[0]
-        lo = max(self._n - self.probation, 0)
-        recent = self._disks[lo:self._n]
-        wrong = recent[:, 2] > (first_echo + np.hypot(recent[:, 0] - s[0], recent[:, 1] - s[1])
-                                + 2.0 * self.tolerance)
+        disks = self._disks[:self._n]
+        wrong = np.zeros(self._n, dtype=bool)
+        if not defer:
+            lo = max(self._n - self.probation, 0)
+            wrong[lo:] = disks[lo:, 3] > (first_echo + 2.0 * self.tolerance
+                                          + np.hypot(disks[lo:, 0] - s[0], disks[lo:, 1] - s[1]))
         retracted = int(np.count_nonzero(wrong))
         if retracted:
-            keep = recent[~wrong]
-            self._disks[lo:lo + len(keep)] = keep
-            self._n = lo + len(keep)
+            self._disks[:self._n - retracted] = disks[~wrong]
+            self._n -= retracted
             kept = self._disks[:self._n]
             self.support = (kept[:, :2] @ self.normals.T
                             + (kept[:, 2] - self.tolerance)[:, None]).max(axis=0, initial=-np.inf)
-        first_echo = min(float(first_echo), self.upper_bound(s))
+        heard, first_echo = first_echo, min(float(first_echo), self.upper_bound(s))
+        self.hear(s, heard, how)  # as detected: clipped, it would pass a veto on
         if self._n == len(self._disks):
             self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
-        self._disks[self._n] = (s[0], s[1], first_echo)
+        self._disks[self._n] = (s[0], s[1], first_echo, heard)
         self._n += 1
         np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
                    out=self.support)
@@ -133,24 +234,28 @@ class ClearanceGrid:
         return out
 
 
-def admits(clearance: ClearanceGrid, sensor_xy: ArrayLike, first_echo: float | None,
-           gate: float) -> bool:
-    """The echo gate: a first echo more than `gate` above the upper bound of the earlier ones
-    at this position contradicts them (e(s) ≤ d*_k + |s − s_k|) and is dropped."""
-    return first_echo is None or first_echo <= clearance.upper_bound(sensor_xy) + gate
+def start_order(echoes: Sequence[float | None]) -> list[int]:
+    """The order in which the gate hears the start measurements (taken at one position):
+    nearest to their median echo first, missing echoes last, so that the first voter is a
+    typical echo rather than an outlier nothing could contradict yet."""
+    found = [e for e in echoes if e is not None]
+    median = float(np.median(found)) if found else 0.0
+    return sorted(range(len(echoes)), key=lambda k: (echoes[k] is None,
+                                                     abs((echoes[k] or 0.0) - median)))
 
 
 def gate_echoes(spec: GridSpec, sensor_xy: ArrayLike, echoes: Sequence[float | None],
-                gate: float, tolerance: float) -> list[float | None]:
-    """The first echoes of a run in order, with those the gate drops set to None: the same
-    decisions as the exploration loop's (`admits`, then `ClearanceGrid.update`)."""
+                gate: float, tolerance: float, start: int = 1) -> list[float | None]:
+    """The first echoes of a run in order, with those the gate drops or disputes set to
+    None: the same decisions as the exploration loop's (`ClearanceGrid.offer`, the first
+    `start` measurements heard in `start_order`)."""
     xy = as_points(sensor_xy, "sensor_xy")
     if len(xy) != len(echoes):
         raise ValueError(f"gate_echoes: {len(xy)} positions but {len(echoes)} echoes")
     clearance = ClearanceGrid(spec, tolerance=tolerance)
-    out: list[float | None] = []
-    for p, echo in zip(xy, echoes, strict=True):
-        kept = echo if admits(clearance, p, echo, gate) else None
-        clearance.update(p, kept)
-        out.append(kept)
+    out: list[float | None] = list(echoes)
+    head = min(max(int(start), 1), len(out))
+    order = [*start_order(out[:head]), *range(head, len(out))]
+    for k in order:
+        out[k] = clearance.offer(xy[k], echoes[k], gate).mapped
     return out
