@@ -27,12 +27,25 @@ counted once (union of disks), per metre travelled:
   the previous goal has its score multiplied by (1 + η).
 - L_0 keeps the rate finite for very short paths (a detour of a few centimetres with a
   little gain must not beat a long, rich path).
-- D_go is the area-weighted mean distance from g_2 to the area the path leaves unlabelled:
-  a path that leaves a pocket behind pays μ per metre of the way back.
+- D_go is the area-weighted mean distance from the path's end to the area it leaves
+  unlabelled: a path that leaves a pocket behind pays μ per metre of the way back. The
+  one-goal option (J = A(s → g_1)/(L_1 + L_0 + μ D_go(g_1))) pays it too, so that the
+  two-goal paths compete with it on the same terms.
+- Remembered sides: during the first `memory` of travel the gain is computed on M̂ with
+  every side pushed out to the farthest position a parallel side of an earlier estimate had
+  (at the start the estimate flips between the true plate and a square whose unheard sides
+  hug the known region; the planner keeps aiming at the larger one).
 - Resolving which side was heard: while the sensor sits midway between two opposite sides
   of M̂ (`ambiguous_axes`) during the first `resolve_limit` of travel, the candidate that
-  moves it farthest across every such pair is taken (plus half its depth in M̂, minus a
-  heading-change penalty); then the first echoes show which of the two sides is real.
+  moves it farthest across the pairs is taken (plus half its depth in M̂, minus a
+  heading-change penalty); then the first echoes show which of the two sides is real. A
+  pair counts only while M̂ is a square (sides within `resolve_square`) or the sensor has
+  not yet moved `resolve_span` across it: between two sides that were both heard from
+  different places there is nothing to resolve. During the `opening` the move goes across
+  every pair at once (the diagonal away from a start corner); later, with both pairs of a
+  square M̂ ambiguous, it goes along ONE axis: a diagonal move keeps the sensor on the
+  square's diagonal, where an echo from one unheard side fits the other just as well, and
+  settles nothing.
 
 The straight segment s → g_1 stands for the loop's safe path (it is straight whenever the
 straight segment is clear); the strategy only ranks candidates, and the loop still plans
@@ -201,17 +214,23 @@ class PathGainStrategy:
     lattice_clearance: float = 0.15    # ρ_2 [m]
     horizon: float = 1.0               # longest second segment [m]
     max_candidates: int = 120          # candidates scored (evenly thinned beyond that)
-    cost_to_go: float = 0.3            # μ: weight of D_go in the cost of a two-goal path
+    cost_to_go: float = 0.6            # μ: weight of D_go in the cost of a path
+    memory: float = 0.6                # travel [m] during which M̂'s sides are remembered
     resolve_tolerance: float = 0.04    # [m] sensor "midway" between two opposite sides
     resolve_depth: float = 0.5         # weight of the depth D_M̂(g) while resolving
     resolve_turn: float = 0.1          # [m/rad] keep the heading while resolving
     resolve_limit: float = 0.6         # travel [m] after which ambiguity is no longer resolved
+    resolve_square: float = 0.05       # [m] M̂ counts as a square below this side difference
+    resolve_span: float = 0.10         # [m] a pair is settled once the sensor moved this across
+    opening: float = 0.25              # travel [m] before two pairs are resolved along one axis
     name: str = "pathgain"
     multi_step: bool = True
     _last_sensor: FloatArray | None = field(default=None, repr=False)
     _last_goal: FloatArray | None = field(default=None, repr=False)
     _heading: FloatArray | None = field(default=None, repr=False)
     _travelled: float = field(default=0.0, repr=False)
+    _seen: list[FloatArray] = field(default_factory=list, repr=False)
+    _sides: list[tuple[FloatArray, FloatArray]] = field(default_factory=list, repr=False)
 
     def scores(self, context: PlanningContext) -> FloatArray:
         """J of every candidate (max over its second goals); needs context.plate_estimate."""
@@ -230,7 +249,9 @@ class PathGainStrategy:
         one = np.repeat(s[None, :], n, axis=0)
         first = swept_cells(cells.xy, one, cand, plate, self.step, self.shrink)   # (N, C)
         gain1 = first.astype(float) @ cells.area
-        score = gain1 / cost1
+        go1 = (self.cost_to_go * _mean_distance_left(cells, first, cand)
+               if self.cost_to_go > 0.0 else 0.0)
+        score = gain1 / (cost1 + go1)
         lattice = lookahead_points(plate, self.lattice_clearance, self.lattice_spacing)
         if len(lattice) and self.top_k > 0 and n > 0:
             top = np.argsort(-score, kind="stable")[:self.top_k]
@@ -256,6 +277,48 @@ class PathGainStrategy:
             score = np.where(near, score * (1.0 + self.hysteresis), score)
         return score
 
+    def remembered(self, plate: Plate) -> Plate:
+        """M̂ for the gain: during the first `memory` of travel, every side pushed out to the
+        farthest position a parallel side (within 3°) had in the estimates of the earlier
+        gain replans (those of the resolving moves are not stored)."""
+        if self._travelled >= self.memory:
+            return plate
+        r, theta = plate.lines
+        self._sides.append((r.copy(), theta.copy()))
+        out = r.copy()
+        for r_old, t_old in self._sides:
+            gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - t_old[None, :]))))
+            far = np.where(gap < np.deg2rad(3.0), r_old[None, :], -np.inf).max(axis=1)
+            out = np.maximum(out, far)
+        if np.allclose(out, r):
+            return plate
+        try:
+            return Plate.from_lines(out, theta)
+        except GeometryError:
+            return plate
+
+    def ambiguous(self, plate: Plate, s: FloatArray) -> FloatArray:
+        """Normals (A, 2) of the pairs still to resolve: `ambiguous_axes`, during the first
+        `resolve_limit` of travel; unless M̂ is a square, only the pairs across which the
+        sensor (at its replans) has moved less than `resolve_span`."""
+        if self._travelled >= self.resolve_limit:
+            return np.zeros((0, 2))
+        axes = ambiguous_axes(plate, s, self.resolve_tolerance)
+        r, _ = plate.lines
+        if len(axes) and abs((r[0] + r[2]) - (r[1] + r[3])) >= self.resolve_square:
+            proj = np.asarray(self._seen) @ axes.T                           # (T, A)
+            axes = axes[np.ptp(proj, axis=0) < self.resolve_span]
+        return axes
+
+    def across(self, moves: FloatArray, axes: FloatArray) -> FloatArray:
+        """How far each move (N, 2) goes across the ambiguous pairs (A, 2): across every
+        pair at once (min) during the `opening` or for one pair; later, with two pairs,
+        along one axis (max − min)."""
+        proj = np.abs(moves @ axes.T)                                        # (N, A)
+        if len(axes) > 1 and self._travelled >= self.opening:
+            return proj.max(axis=1) - proj.min(axis=1)
+        return proj.min(axis=1)
+
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         """Index of the next goal: thesis utility without M̂ before the first estimate, the
         resolving move while the sensor is midway between opposite sides, else argmax J
@@ -267,14 +330,13 @@ class PathGainStrategy:
             if np.hypot(*move) > 1e-3:
                 self._heading = move
         self._last_sensor = s.copy()
+        self._seen.append(s.copy())
         plate = context.plate_estimate
-        axes = np.zeros((0, 2))
-        if plate is not None and self._travelled < self.resolve_limit:
-            axes = ambiguous_axes(plate, s, self.resolve_tolerance)
+        axes = np.zeros((0, 2)) if plate is None else self.ambiguous(plate, s)
         if plate is None:
             k = argmax_random_tie(utilities(context, None, self.alpha), rng)
         elif len(axes):
-            across = np.abs((context.candidates - s) @ axes.T).min(axis=1)
+            across = self.across(np.asarray(context.candidates, dtype=float) - s, axes)
             depth = plate.signed_distance(context.candidates)
             turn = (np.zeros(len(depth)) if self._heading is None
                     else _angle(self._heading[None, :], context.candidates - s))
@@ -287,7 +349,7 @@ class PathGainStrategy:
                 idx = np.linspace(0, len(cand) - 1, self.max_candidates).round().astype(int)
                 idx = np.unique(idx)
             sub = PlanningContext(cand[idx], s, context.probability, context.spec,
-                                  context.plate_estimate, context.plate_true)
+                                  self.remembered(plate), context.plate_true)
             score = self.scores(sub)
             if not np.any(score > 0):
                 k = argmax_random_tie(utilities(context, context.plate_estimate, self.alpha),

@@ -97,3 +97,69 @@ def test_short_seeded_run_is_reproducible_and_safe():
     assert a.sensor_xy == b.sensor_xy and a.coverage == b.coverage
     assert a.min_edge_distance_m >= 0.05
     assert a.coverage[-1] > a.coverage[0] + 0.05
+
+
+def test_remembered_sides_keep_the_larger_estimate_during_the_opening():
+    # the estimate flips from the true 1.7 × 1.0 plate back to a 1 × 1 square whose unheard
+    # right side hugs the known region: the gain keeps the right side at 1.7 for `memory`
+    strategy = PathGainStrategy(memory=0.6)
+    wide, square = Plate.rectangle(1.7, 1.0), Plate.rectangle(1.0, 1.0)
+    assert strategy.remembered(wide) is wide
+    assert np.allclose(strategy.remembered(square).bounds, (0.0, 0.0, 1.7, 1.0), atol=1e-9)
+    strategy._travelled = 0.6
+    assert strategy.remembered(square) is square
+
+
+def test_a_pair_heard_from_different_places_is_not_ambiguous():
+    strategy = PathGainStrategy()
+    sensor = np.array([0.68, 0.49])                 # midway between bottom and top
+    wide = Plate.rectangle(1.7, 1.0)
+    strategy._seen = [np.array([0.2 + t, 0.2 + 0.3 * t / 0.48]) for t in (0.0, 0.24, 0.48)]
+    assert len(strategy.ambiguous(wide, sensor)) == 0          # moved 0.3 m across it
+    # a 1.7 × 0.39 estimate whose top is the mirror of the bottom echo: the sensor has only
+    # moved along the pair, so the pair is still to resolve
+    thin = Plate.rectangle(1.7, 0.39)
+    strategy._seen = [np.array([x, 0.195]) for x in (0.2, 0.5, 0.8)]
+    axes = strategy.ambiguous(thin, np.array([0.8, 0.195]))
+    assert axes.shape == (1, 2) and abs(axes[0, 1]) == pytest.approx(1.0)
+    # a square estimate keeps both pairs open while the sensor sits at its centre
+    strategy._seen = [np.array([t, t]) for t in (0.2, 0.35, 0.5)]
+    assert len(strategy.ambiguous(Plate.rectangle(1.0, 1.0), np.array([0.5, 0.5]))) == 2
+    strategy._travelled = 0.6                                   # resolve_limit
+    assert len(strategy.ambiguous(Plate.rectangle(1.0, 1.0), np.array([0.5, 0.5]))) == 0
+
+
+def test_two_ambiguous_pairs_go_diagonal_first_then_along_one_axis():
+    strategy = PathGainStrategy(opening=0.25)
+    axes = np.array([[1.0, 0.0], [0.0, 1.0]])
+    moves = np.array([[0.3, 0.0], [0.3 / np.sqrt(2), 0.3 / np.sqrt(2)], [0.0, -0.2]])
+    assert np.allclose(strategy.across(moves, axes), [0.0, 0.3 / np.sqrt(2), 0.0])
+    strategy._travelled = 0.4
+    assert np.allclose(strategy.across(moves, axes), [0.3, 0.0, 0.2])
+    # one pair: plain distance across it
+    assert np.allclose(strategy.across(moves, axes[:1]), [0.3, 0.3 / np.sqrt(2), 0.0])
+
+
+def test_the_one_goal_option_pays_the_way_back_too():
+    spec = GridSpec((0.0, 0.0), 0.01, (60, 300))
+    plate = Plate.rectangle(3.0, 0.6)
+    x, y = spec.centers()
+    prob = np.full(spec.shape, 0.001)
+    prob[(x >= 0.95) & (x <= 1.2)] = 0.5                          # a band 0.55–0.8 m behind A
+    prob[np.hypot(x - 1.9, y - 0.3) <= 0.1] = 0.5                # pocket next to A
+    cand = np.array([[1.75, 0.3]])
+    ctx = PlanningContext(cand, np.array([1.5, 0.3]), prob, spec, plate, plate)
+    free = PathGainStrategy(top_k=0, cost_to_go=0.0, resolve_limit=0.0, memory=0.0)
+    paid = PathGainStrategy(top_k=0, cost_to_go=0.6, resolve_limit=0.0, memory=0.0)
+    # A's path leaves the band unlabelled, on average ≈ 0.7 m away: J = A/(0.35 + 0.6·0.7)
+    ratio = free.scores(ctx)[0] / paid.scores(ctx)[0]
+    assert ratio == pytest.approx((0.35 + 0.6 * 0.7) / 0.35, rel=0.05)
+
+
+def test_seed_0_reaches_80_percent_within_1_15_m():
+    # the 1 × 1 square at the centre is left along the long axis (path of the scripted
+    # route: c80 1.06 m measured; the planner of 2026-12-13 needed 1.24 m on this seed)
+    config = Config().replace(seed=0, **{"explorer.strategy": "pathgain",
+                                         "explorer.max_distance": 1.15})
+    r = run_exploration(config)
+    assert r.coverage[-1] >= 0.8 and r.min_edge_distance_m >= 0.05
