@@ -98,6 +98,34 @@ def test_a_clipped_disk_is_retracted_by_its_echo_as_heard() -> None:
     assert grid.clearance([[0.53, 0.5]])[0] == pytest.approx(0.20 - 0.005, abs=0.002)
 
 
+def test_an_echo_too_long_for_one_neighbour_is_dropped_and_leaves_the_hull_alone() -> None:
+    """An edge at x = 0.7: 0.29 m at x = 0.55 is above the bound 0.20 + 0.05 + gate of the
+    echo at x = 0.50, though not above the two farther ones' (0.25 + 0.10, 0.30 + 0.15):
+    dropped, and the hull is unchanged (folded in clipped to 0.25, it pushed K 10 cm past
+    the edge; disputed echoes folded in one after another made K creep beyond the edge with
+    the sensor)."""
+    grid = ClearanceGrid(SPEC, tolerance=0.02)
+    for x in (0.40, 0.45, 0.50):
+        grid.update([x, 0.5], 0.70 - x)
+    before = grid.clearance([[0.75, 0.5]])[0]
+    verdict = grid.offer([0.55, 0.5], 0.29, GATE)
+    assert verdict.dropped and verdict.mapped is None
+    assert grid.clearance([[0.75, 0.5]])[0] == before
+
+
+def test_a_retracted_echo_no_longer_votes() -> None:
+    """The too-long 0.25 at x = 0.53, retracted by the next echo, no longer bounds the edge
+    distance from below: the largest lower bound at x = 0.56 is 0.20 − 0.01 of the echo at
+    x = 0.55 (0.25 − 0.03 while the retracted one voted)."""
+    grid = ClearanceGrid(SPEC, tolerance=0.005)
+    grid.update([0.50, 0.5], 0.20)
+    grid.offer([0.53, 0.5], 0.25, GATE)
+    assert grid.lower_bound([0.56, 0.5]) == pytest.approx(0.22)
+    assert grid.offer([0.55, 0.5], 0.20, GATE).retracted == 1
+    assert grid.lower_bound([0.56, 0.5]) == pytest.approx(0.19)
+    assert grid.upper_bound([0.56, 0.5]) == pytest.approx(0.21)
+
+
 def test_the_start_measurements_are_heard_median_first() -> None:
     assert start_order([0.077, 0.2, 0.201]) == [1, 2, 0]
     assert start_order([None, 0.5, 0.2, 0.21]) == [3, 2, 1, 0]

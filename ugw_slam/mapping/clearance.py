@@ -23,26 +23,29 @@ BoolArray = NDArray[np.bool_]
 #: the newest disks a later echo may still retract: 5 measurements, 10 cm of travel at the
 #: default Δ (a missed nearest echo near a mid-line lasted 4 measurements, proposed seed 39)
 PROBATION = 5
-#: the gate asks the NEIGHBOURS echoes nearest to the sensor that were folded into K (see
-#: `upper_bound`, `lower_bound`): a new echo that QUORUM of them bound from above is
-#: dropped, one that fewer (but some) do, or that QUORUM of them bound from below, is
-#: disputed: it enters K (clipped), the maps do not get it. With every echo kept asked and
-#: one enough to drop, a single too-short echo vetoed all true ones after it for as long as
-#: the sensor moved away from the edge (median coverage 6.6 % at 10 % too-short echoes);
-#: mapped, a too-short echo at the start drew an edge ring around the sensor that left no
-#: valid frontier
+#: the gate asks the NEIGHBOURS mapped echoes nearest to the sensor (`upper_bound`,
+#: `lower_bound`): a new echo above the upper bound of any of them is dropped; one below the
+#: lower bound that QUORUM of them agree on is disputed as too short: it enters K (its disk
+#: is small, the safe side), the maps do not get it and it does not vote. With every echo
+#: kept asked and one enough to drop, a single too-short echo vetoed all true ones after it
+#: for as long as the sensor moved away from the edge (median coverage 6.6 % at 10 %
+#: too-short echoes); mapped, a too-short echo at the start drew an edge ring around the
+#: sensor that left no valid frontier. A too-long echo is never folded into K, not even
+#: clipped to the upper bound: that bound is no lower bound, and folding disputed ones in,
+#: each clipped disk reached one step further, so K crept beyond the edge with the sensor
+#: (1 cm tracker noise, seed 71)
 NEIGHBOURS = 6
 QUORUM = 2
-#: how an echo was heard (`ClearanceGrid.hear`): mapped, disputed as too short or too long,
-#: dropped
-HEARD_OK, HEARD_SHORT, HEARD_LONG, HEARD_DROPPED = 0.0, 1.0, 2.0, 3.0
+#: how an echo was heard (`ClearanceGrid.hear`): mapped, disputed as too short, dropped,
+#: and (mapped or disputed) later retracted from K
+HEARD_OK, HEARD_SHORT, HEARD_DROPPED, HEARD_RETRACTED = 0.0, 1.0, 2.0, 3.0
 
 
 class Verdict(NamedTuple):
     """What the echo gate made of one first echo (`ClearanceGrid.offer`)."""
 
     mapped: float | None     # the echo the maps get: None when dropped or disputed
-    dropped: bool            # QUORUM of the nearest echoes heard contradict it
+    dropped: bool            # too long for one of the nearest mapped echoes
     retracted: int           # probation disks it showed too long
 
 
@@ -60,8 +63,8 @@ class ClearanceGrid:
     bound max_k (d*_k − |x − s_k|), it is tight along a straight edge, so the sensor may
     travel parallel to an edge at the margin. The echoes also bound the distance from above,
     e(x) ≤ d*_k + |x − s_k| for each k; a new echo above the least of these bounds over the
-    NEIGHBOURS echoes heard nearest to it is clipped to it before it enters K (the lower
-    statement is the safe one); the gate (`offer`) asks the same echoes for a quorum.
+    NEIGHBOURS mapped echoes nearest to it is clipped to it before it enters K (the lower
+    statement is the safe one); the gate (`offer`) asks the same echoes.
     Echoes may be overestimated by a few mm (up to ~2 cm near corners, where the crosstalk
     window shapes the nearest echo): each disk is shrunk by `tolerance` before it enters K.
     """
@@ -74,9 +77,11 @@ class ClearanceGrid:
         theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
         self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
         self.support = np.full(n_theta, -np.inf)
-        # echo disks (s_k, d*_k clipped, d*_k as heard) in a buffer that doubles when full;
-        # the first `_n` rows are in use
-        self._disks = np.empty((64, 4))
+        # echo disks (s_k, d*_k clipped, d*_k as heard, its row in `_heard`) in a buffer
+        # that doubles when full; the first `_n` rows are in use
+        self._disks = np.empty((64, 5))
+        # the probation disks a too-short echo showed too long, for the next to confirm
+        self._contested: BoolArray | None = None
         self._n = 0
         # every echo heard (s_k, d*_k as detected, how: HEARD_*), in a doubling buffer
         self._heard = np.empty((64, 4))
@@ -95,20 +100,15 @@ class ClearanceGrid:
             heard, d = heard[near], d[near]
         return heard[:, 2], d
 
-    def upper_bound(self, point: ArrayLike, quorum: int = 1) -> float:
-        """The `quorum`-th smallest d*_k + |x − s_k| over the NEIGHBOURS echoes nearest to x
-        that were folded into K and not found too short (of n such, at most the ⌈n/2⌉-th);
-        quorum 1 gives their least bound. +inf without one. The disputed too-long ones vote:
-        true echoes after a too-short one that was mapped are disputed, and they must
-        out-vote it as the sensor moves on (three too-short echoes in a row, one mapped, seed
-        7). The dropped ones do not: a run of them (an edge in the blind range, its echo
-        missed, 3 % velocity mismatch, seed 32) crowded the true echoes out and let the next
-        miss in, 0.8 cm off the plate."""
-        echo, d = self._nearest(point, (HEARD_OK, HEARD_LONG))
-        if not len(echo):
-            return float("inf")
-        q = min(quorum, (len(echo) + 1) // 2)
-        return float(np.partition(echo + d, q - 1)[q - 1])
+    def upper_bound(self, point: ArrayLike) -> float:
+        """The least d*_k + |x − s_k| over the NEIGHBOURS mapped echoes nearest to x; +inf
+        without one. Only mapped echoes vote. With the dropped ones, a run of them (an edge
+        in the blind range, its echo missed, 3 % velocity mismatch, seed 32) crowded the true
+        echoes out and let the next miss in, 0.8 cm off the plate; with the disputed
+        too-long ones, four of them after a missed corner echo let the next three be mapped
+        (seed 55)."""
+        echo, d = self._nearest(point, (HEARD_OK,))
+        return float((echo + d).min()) if len(echo) else float("inf")
 
     def lower_bound(self, point: ArrayLike, quorum: int = 1) -> float:
         """The `quorum`-th largest d*_k − |x − s_k| over the NEIGHBOURS mapped echoes
@@ -134,27 +134,20 @@ class ClearanceGrid:
         self._n_heard += 1
 
     def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float) -> Verdict:
-        """The echo gate, then the update. A first echo more than `gate` above the bound that
-        QUORUM of the nearest echoes heard agree on contradicts them and is dropped; one
-        above their least bound only, or more than `gate` below the lower bound QUORUM of
-        them agree on, is disputed: folded in (`update`: it clips, retracts and widens K as
-        any echo, since a too-short echo and the true one after a run of too-long ones look
-        alike), not mapped, and a too-short one takes no part in the upper bound (it would
-        clip the true echoes after it) and retracts nothing (`update` with `defer`); any
+        """The echo gate, then the update. A first echo more than `gate` above the bound of
+        one of the nearest mapped echoes is dropped; one more than `gate` below the lower
+        bound QUORUM of them agree on is disputed: folded in (`update` with `defer`: it
+        only contests the disks it shows too long), not mapped, and it does not vote; any
         other is folded in and mapped. It is heard either way."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return Verdict(first_echo, False, 0)
-        if first_echo > self.upper_bound(sensor_xy, QUORUM) + gate:
+        if first_echo > self.upper_bound(sensor_xy) + gate:
             self.hear(sensor_xy, first_echo, HEARD_DROPPED)
             return Verdict(None, True, 0)
-        if first_echo < self.lower_bound(sensor_xy, QUORUM) - gate:
-            how = HEARD_SHORT
-        elif first_echo > self.upper_bound(sensor_xy) + gate:
-            how = HEARD_LONG
-        else:
-            how = HEARD_OK
-        retracted = self.update(sensor_xy, first_echo, how, defer=how == HEARD_SHORT)
-        return Verdict(first_echo if how == HEARD_OK else None, False, retracted)
+        short = first_echo < self.lower_bound(sensor_xy, QUORUM) - gate
+        retracted = self.update(sensor_xy, first_echo, HEARD_SHORT if short else HEARD_OK,
+                                defer=short)
+        return Verdict(None if short else first_echo, False, retracted)
 
     def update(self, sensor_xy: ArrayLike, first_echo: float | None,
                how: float = HEARD_OK, defer: bool = False) -> int:
@@ -165,33 +158,50 @@ class ClearanceGrid:
         one of them too long for a 1-Lipschitz edge distance, d_k > d + |s − s_k| +
         2·tolerance, retracts it (a run of too-long echoes that passed the gate, typically a
         farther edge heard for a missed nearest one while the sensor crosses a mid-line,
-        would otherwise widen K beyond the plate for good). The echo as heard is tested, not
-        the disk clipped from it: clipped, a missed corner echo 8 cm too long (3 % velocity
-        mismatch, seed 32) kept a disk 5 cm too large, just inside the test's slack. With
-        `defer` (an echo the gate found too short) nothing is retracted: one too-short echo
-        2 cm from the start took back all three start disks and stopped the run. Returns the
-        number of disks retracted."""
+        would otherwise widen K beyond the plate for good), and its echo no longer votes in
+        the gate (voting on, two retracted echoes made every true one after them "too short"
+        until a missed echo in the blind range was mapped, daq_nan seed 28). The echo as
+        heard is tested, not the disk clipped from it: clipped, a missed corner echo 8 cm
+        too long (3 % velocity mismatch, seed 32) kept a disk 5 cm too large, just inside
+        the test's slack. With
+        `defer` (an echo the gate found too short) it only contests them, and the next echo
+        found too short as well confirms: the contested disks it shows too long are
+        retracted (one too-short echo 2 cm from the start took back all three start disks
+        and stopped the run; not retracting at all, three too-long echoes mapped after a
+        missed corner echo made every true one after them "too short", and the robot left
+        the plate, seed 55). Returns the number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return 0
         s = as_points(sensor_xy, "sensor_xy")[0]
         disks = self._disks[:self._n]
         wrong = np.zeros(self._n, dtype=bool)
-        if not defer:
-            lo = max(self._n - self.probation, 0)
-            wrong[lo:] = disks[lo:, 3] > (first_echo + 2.0 * self.tolerance
-                                          + np.hypot(disks[lo:, 0] - s[0], disks[lo:, 1] - s[1]))
-        retracted = int(np.count_nonzero(wrong))
+        lo = max(self._n - self.probation, 0)
+        wrong[lo:] = disks[lo:, 3] > (first_echo + 2.0 * self.tolerance
+                                      + np.hypot(disks[lo:, 0] - s[0], disks[lo:, 1] - s[1]))
+        contested, self._contested = self._contested, None
+        if defer:
+            drop = wrong & contested if contested is not None else np.zeros_like(wrong)
+            self._contested = wrong & ~drop
+        else:
+            drop = wrong
+        retracted = int(np.count_nonzero(drop))
         if retracted:
-            self._disks[:self._n - retracted] = disks[~wrong]
+            # a retracted echo no longer votes in the gate
+            self._heard[disks[drop, 4].astype(int), 3] = HEARD_RETRACTED
+            self._disks[:self._n - retracted] = disks[~drop]
             self._n -= retracted
             kept = self._disks[:self._n]
             self.support = (kept[:, :2] @ self.normals.T
                             + (kept[:, 2] - self.tolerance)[:, None]).max(axis=0, initial=-np.inf)
+            if self._contested is not None:
+                self._contested = self._contested[~drop]
+        if self._contested is not None:
+            self._contested = np.append(self._contested, False)
         heard, first_echo = first_echo, min(float(first_echo), self.upper_bound(s))
         self.hear(s, heard, how)  # as detected: clipped, it would pass a veto on
         if self._n == len(self._disks):
             self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
-        self._disks[self._n] = (s[0], s[1], first_echo, heard)
+        self._disks[self._n] = (s[0], s[1], first_echo, heard, self._n_heard - 1)
         self._n += 1
         np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
                    out=self.support)
