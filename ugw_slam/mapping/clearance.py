@@ -1,8 +1,8 @@
 """The clearance bound: what the first echoes alone prove about the distance to the edges.
 
 `ClearanceGrid` keeps the convex hull of the echo disks (a lower bound of the edge distance,
-used by the explorer's safe motion) and the 1-Lipschitz upper bounds of the nearest echoes
-heard, which gate too-long first echoes (`offer`); `gate_echoes` replays that gate over a
+used by the explorer's safe motion) and the 1-Lipschitz bounds of the nearest mapped echoes,
+which gate too-long first echoes (`offer`); `gate_echoes` replays that gate over a
 recorded run, so offline processing drops the same echoes as the exploration loop did.
 """
 
@@ -36,9 +36,6 @@ PROBATION = 5
 #: (1 cm tracker noise, seed 71)
 NEIGHBOURS = 6
 QUORUM = 2
-#: how an echo was heard (`ClearanceGrid.hear`): mapped, disputed as too short, dropped,
-#: and (mapped or disputed) later retracted from K
-HEARD_OK, HEARD_SHORT, HEARD_DROPPED, HEARD_RETRACTED = 0.0, 1.0, 2.0, 3.0
 
 
 class Verdict(NamedTuple):
@@ -77,28 +74,25 @@ class ClearanceGrid:
         theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
         self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
         self.support = np.full(n_theta, -np.inf)
-        # echo disks (s_k, d*_k clipped, d*_k as heard, its row in `_heard`) in a buffer
-        # that doubles when full; the first `_n` rows are in use
+        # echo disks (s_k, d*_k clipped, d*_k as heard, 1 if mapped else 0) in a buffer that
+        # doubles when full; the first `_n` rows are in use. The mapped ones vote in the gate
+        # (a retracted disk is gone, so its echo no longer votes)
         self._disks = np.empty((64, 5))
         # the probation disks a too-short echo showed too long, for the next to confirm
         self._contested: BoolArray | None = None
         self._n = 0
-        # every echo heard (s_k, d*_k as detected, how: HEARD_*), in a doubling buffer
-        self._heard = np.empty((64, 4))
-        self._n_heard = 0
 
-    def _nearest(self, point: ArrayLike, kinds: tuple[float, ...]) -> tuple[FloatArray,
-                                                                             FloatArray]:
-        """d*_k and |x − s_k| for the NEIGHBOURS echoes heard as one of `kinds` nearest
+    def _nearest(self, point: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """d*_k as heard and |x − s_k| for the NEIGHBOURS mapped echoes (disks in K) nearest
         to x."""
         p = as_points(point, "point")[0]
-        heard = self._heard[:self._n_heard]
-        heard = heard[np.isin(heard[:, 3], kinds)]
-        d = np.hypot(heard[:, 0] - p[0], heard[:, 1] - p[1])
+        disks = self._disks[:self._n]
+        voters = disks[disks[:, 4] == 1.0]
+        d = np.hypot(voters[:, 0] - p[0], voters[:, 1] - p[1])
         if len(d) > NEIGHBOURS:
             near = np.argpartition(d, NEIGHBOURS - 1)[:NEIGHBOURS]
-            heard, d = heard[near], d[near]
-        return heard[:, 2], d
+            voters, d = voters[near], d[near]
+        return voters[:, 3], d
 
     def upper_bound(self, point: ArrayLike) -> float:
         """The least d*_k + |x − s_k| over the NEIGHBOURS mapped echoes nearest to x; +inf
@@ -107,7 +101,7 @@ class ClearanceGrid:
         echoes out and let the next miss in, 0.8 cm off the plate; with the disputed
         too-long ones, four of them after a missed corner echo let the next three be mapped
         (seed 55)."""
-        echo, d = self._nearest(point, (HEARD_OK,))
+        echo, d = self._nearest(point)
         return float((echo + d).min()) if len(echo) else float("inf")
 
     def lower_bound(self, point: ArrayLike, quorum: int = 1) -> float:
@@ -116,43 +110,28 @@ class ClearanceGrid:
         −inf with fewer. Only mapped echoes vote: a run of too-long echoes, a farther edge
         heard for a missed nearest one, would otherwise out-vote the true one after it, and
         a single voter, a too-long first echo, all the true ones."""
-        echo, d = self._nearest(point, (HEARD_OK,))
+        echo, d = self._nearest(point)
         if len(echo) < quorum:
             return float("-inf")
         return float(-np.partition(-(echo - d), quorum - 1)[quorum - 1])
 
-    def hear(self, sensor_xy: ArrayLike, first_echo: float | None,
-             how: float = 0.0) -> None:
-        """Log an echo for the gate as it was heard (HEARD_*): only mapped ones take part
-        in the lower bound, all but the too-short ones in the upper bound."""
-        if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
-            return
-        if self._n_heard == len(self._heard):
-            self._heard = np.concatenate([self._heard, np.empty_like(self._heard)])
-        s = as_points(sensor_xy, "sensor_xy")[0]
-        self._heard[self._n_heard] = (s[0], s[1], first_echo, how)
-        self._n_heard += 1
-
     def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float) -> Verdict:
         """The echo gate, then the update. A first echo more than `gate` above the bound of
         one of the nearest mapped echoes is dropped; one more than `gate` below the lower
-        bound QUORUM of them agree on is disputed: folded in (`update` with `defer`: it
-        only contests the disks it shows too long), not mapped, and it does not vote; any
-        other is folded in and mapped. It is heard either way."""
+        bound QUORUM of them agree on is disputed: folded in (`update` with `short`: it
+        only contests the disks it shows too long, and it does not vote), not mapped; any
+        other is folded in and mapped."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return Verdict(first_echo, False, 0)
         if first_echo > self.upper_bound(sensor_xy) + gate:
-            self.hear(sensor_xy, first_echo, HEARD_DROPPED)
             return Verdict(None, True, 0)
         short = first_echo < self.lower_bound(sensor_xy, QUORUM) - gate
-        retracted = self.update(sensor_xy, first_echo, HEARD_SHORT if short else HEARD_OK,
-                                defer=short)
+        retracted = self.update(sensor_xy, first_echo, short=short)
         return Verdict(None if short else first_echo, False, retracted)
 
     def update(self, sensor_xy: ArrayLike, first_echo: float | None,
-               how: float = HEARD_OK, defer: bool = False) -> int:
-        """Fold in one measurement (heard as `hear` does); a missing echo (None) says
-        nothing and is skipped.
+               short: bool = False) -> int:
+        """Fold in one measurement; a missing echo (None) says nothing and is skipped.
 
         The newest `probation` disks stay on probation: a new echo that shows the echo of
         one of them too long for a 1-Lipschitz edge distance, d_k > d + |s − s_k| +
@@ -163,13 +142,13 @@ class ClearanceGrid:
         until a missed echo in the blind range was mapped, daq_nan seed 28). The echo as
         heard is tested, not the disk clipped from it: clipped, a missed corner echo 8 cm
         too long (3 % velocity mismatch, seed 32) kept a disk 5 cm too large, just inside
-        the test's slack. With
-        `defer` (an echo the gate found too short) it only contests them, and the next echo
-        found too short as well confirms: the contested disks it shows too long are
-        retracted (one too-short echo 2 cm from the start took back all three start disks
-        and stopped the run; not retracting at all, three too-long echoes mapped after a
-        missed corner echo made every true one after them "too short", and the robot left
-        the plate, seed 55). Returns the number of disks retracted."""
+        the test's slack. A `short` echo (one the gate found too short) does not vote, and it
+        only contests the disks it shows too long; the next echo found too short as well
+        confirms: the contested disks it shows too long are retracted (one too-short echo 2
+        cm from the start took back all three start disks and stopped the run; not
+        retracting at all, three too-long echoes mapped after a missed corner echo made
+        every true one after them "too short", and the robot left the plate, seed 55).
+        Returns the number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return 0
         s = as_points(sensor_xy, "sensor_xy")[0]
@@ -179,15 +158,13 @@ class ClearanceGrid:
         wrong[lo:] = disks[lo:, 3] > (first_echo + 2.0 * self.tolerance
                                       + np.hypot(disks[lo:, 0] - s[0], disks[lo:, 1] - s[1]))
         contested, self._contested = self._contested, None
-        if defer:
+        if short:
             drop = wrong & contested if contested is not None else np.zeros_like(wrong)
             self._contested = wrong & ~drop
         else:
             drop = wrong
         retracted = int(np.count_nonzero(drop))
         if retracted:
-            # a retracted echo no longer votes in the gate
-            self._heard[disks[drop, 4].astype(int), 3] = HEARD_RETRACTED
             self._disks[:self._n - retracted] = disks[~drop]
             self._n -= retracted
             kept = self._disks[:self._n]
@@ -197,11 +174,12 @@ class ClearanceGrid:
                 self._contested = self._contested[~drop]
         if self._contested is not None:
             self._contested = np.append(self._contested, False)
+        # the disk is clipped, its vote is the echo as detected: clipped, it would pass a
+        # veto on
         heard, first_echo = first_echo, min(float(first_echo), self.upper_bound(s))
-        self.hear(s, heard, how)  # as detected: clipped, it would pass a veto on
         if self._n == len(self._disks):
             self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
-        self._disks[self._n] = (s[0], s[1], first_echo, heard, self._n_heard - 1)
+        self._disks[self._n] = (s[0], s[1], first_echo, heard, 0.0 if short else 1.0)
         self._n += 1
         np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
                    out=self.support)
