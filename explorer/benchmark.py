@@ -45,7 +45,7 @@ from ugw_slam.errors import ConfigError
 TARGETS: tuple[float, ...] = (0.70, 0.80, 0.83)
 #: a run that comes closer than this to a true edge is a defect (issue: never below 5 cm)
 SAFETY_DISTANCE_M = 0.05
-DEFAULT_STRATEGIES: tuple[str, ...] = ("proposed", "closest", "random", "prior")
+DEFAULT_STRATEGIES: tuple[str, ...] = ("proposed", "closest", "random", "prior", "pathgain")
 
 #: the thesis' simulation results, mean ± std in metres over 50 runs: {grid: (source, rows)}
 THESIS: dict[str, tuple[str, dict[str, dict[float, tuple[float, float]]]]] = {

@@ -62,7 +62,7 @@ from explorer.motion import (
 )
 from explorer.robot import PoseSource, Robot, WheelOdometry, make_robot
 from explorer.safeguard import Safeguard
-from explorer.strategies import PlanningContext, Strategy, make_strategy
+from explorer.strategies import PlanningContext, Strategy, make_strategy, replan_distance
 from ugw_slam.backends import make_backend
 from ugw_slam.backends.base import PlateStability
 from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajectory_moved
@@ -368,6 +368,13 @@ class ExplorationRun:
         live loop's acquisition adapter there). May raise HardwareError (a DAQ fault)."""
         return self.simulator.measure(true_xy, self.sim_rng)
 
+    def heading_estimate(self) -> float:
+        """The robot heading the planner may use: the backend's in SLAM mode, else the
+        tracker's (an AR tag gives the yaw with the position)."""
+        if self.slam:
+            return float(self.backend.current_pose()[2])
+        return float(self.robot.pose[2])
+
     def tracked_sensor(self) -> FloatArray:
         """The sensor position the external tracker reports (ground-truth mode)."""
         return self.pose_source.sensor_xy(self.pose_rng)
@@ -572,7 +579,8 @@ class ExplorationRun:
         while candidates.any():
             idx = np.flatnonzero(candidates)
             ctx = PlanningContext(fr.xy[idx], self.sensor_est, self.mapper.probability,
-                                  self.spec, self.state.plate_estimate, self.plate)
+                                  self.spec, self.state.plate_estimate, self.plate,
+                                  self.heading_estimate(), self.clearance.echoes())
             k = idx[self.strategy.choose(ctx, self.plan_rng)]
             path = plan_path(safe, self.spec, self.sensor_est, fr.xy[k],
                              tail=self.margin + 3 * self.spec.cell)
@@ -718,7 +726,8 @@ class ExplorationRun:
                 self._mark(i, j, goal[None, :])
             clear = path_clear(self.safe(), self.spec, [self.sensor_est, *waypoints])
             must = not waypoints or not valid or not clear
-            timed = (not must and self.strategy.multi_step and since_plan >= ex.s_exp - 1e-9)
+            timed = (not must and self.strategy.multi_step
+                     and since_plan >= replan_distance(self.strategy, ex.s_exp) - 1e-9)
             need_plan = must or timed
         bar.close()
         return self.result(stopped)

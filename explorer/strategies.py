@@ -9,7 +9,9 @@ register a new one in `STRATEGIES` (or pass an instance to the loop) to try an i
 - ``random``: a uniformly random valid point.
 
 ``multi_step`` strategies replan after every s_exp of travel (sec. 3.1.5); the others travel
-to their goal as in the thesis' comparison, re-checking only its validity on the way.
+to their goal as in the thesis' comparison, re-checking only its validity on the way. A
+multi-step strategy may ask for an earlier replan after a goal it chose by setting a
+``replan_step`` attribute [m] (`replan_distance`); None keeps s_exp.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ class PlanningContext:
     spec: GridSpec
     plate_estimate: Plate | None        # M̂, None before the first estimate
     plate_true: Plate | None = None     # only simulation knows it (used by "prior")
+    heading: float | None = None        # robot heading estimate [rad] (tracker or backend)
+    echoes: NDArray[np.float64] | None = None  # (T, 3) x, y, first echo of the mapped echoes
 
     def distances(self) -> NDArray[np.float64]:
         """Euclidean distance d(p_k) from the sensor to every candidate."""
@@ -51,6 +55,13 @@ class Strategy(Protocol):
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         """Index into ``context.candidates`` of the next goal."""
         ...
+
+
+def replan_distance(strategy: object, s_exp: float) -> float:
+    """Travel before the next timed replan: the strategy's ``replan_step`` when it set one
+    (smaller than s_exp), else s_exp (sec. 3.1.5)."""
+    step = getattr(strategy, "replan_step", None)
+    return s_exp if step is None else min(float(step), s_exp)
 
 
 def utilities(context: PlanningContext, plate: Plate | None, alpha: float) -> NDArray:

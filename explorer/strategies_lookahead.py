@@ -35,6 +35,12 @@ counted once (union of disks), per metre travelled:
   every side pushed out to the farthest position a parallel side of an earlier estimate had
   (at the start the estimate flips between the true plate and a square whose unheard sides
   hug the known region; the planner keeps aiming at the larger one).
+- Unheard sides: during the same `memory`, a side of M̂ that fewer than `heard_count`
+  mapped echoes explain (|D_k(q_i) − d_i| < `heard_tolerance`, `side_support`) is pushed
+  out by `optimism` for the gain. Such a side only hugs the known region, so the plate may
+  go on beyond it; the sides the echoes keep touching are where it ends. After a move has
+  shown which pair of a square M̂ is real, this is what sends the sensor along the other
+  axis instead of into a corner of the square.
 - Resolving which side was heard: while the sensor sits midway between two opposite sides
   of M̂ (`ambiguous_axes`) during the first `resolve_limit` of travel, the candidate that
   moves it farthest across the pairs is taken (plus half its depth in M̂, minus a
@@ -45,7 +51,12 @@ counted once (union of disks), per metre travelled:
   every pair at once (the diagonal away from a start corner); later, with both pairs of a
   square M̂ ambiguous, it goes along ONE axis: a diagonal move keeps the sensor on the
   square's diagonal, where an echo from one unheard side fits the other just as well, and
-  settles nothing.
+  settles nothing. After a one-axis move the loop is asked to replan within
+  `resolve_replan` (`replan_step`, read by the loop instead of s_exp): a few echoes settle
+  the pair, and a wrong guess then costs centimetres, not a 20 cm leg. The turn in the
+  resolving score is measured from the heading the robot was set down with
+  (PlanningContext.heading at the first plan): facing into the plate, it picks the inward
+  diagonal of the four the first echo cannot tell apart.
 
 The straight segment s → g_1 stands for the loop's safe path (it is straight whenever the
 straight segment is clear); the strategy only ranks candidates, and the loop still plans
@@ -190,6 +201,15 @@ def ambiguous_axes(plate: Plate, s: FloatArray, tolerance: float) -> FloatArray:
     return n[pairs[ok, 0]]
 
 
+def side_support(plate: Plate, echoes: FloatArray, tolerance: float) -> NDArray[np.int64]:
+    """How many mapped echoes each side of M̂ explains: |D_k(q_i) − d_i| < tolerance, with
+    D_k(q) = r_k − n_k·q the distance from q to side k (the disk of echo i touches side k)."""
+    e = np.asarray(echoes, dtype=float).reshape(-1, 3)
+    r, theta = plate.lines
+    dist = r[None, :] - (e[:, :1] * np.cos(theta)[None, :] + e[:, 1:2] * np.sin(theta)[None, :])
+    return np.count_nonzero(np.abs(dist - e[:, 2:3]) < tolerance, axis=0)
+
+
 def _angle(u: FloatArray, v: FloatArray) -> FloatArray:
     """Unsigned angle between direction vectors (broadcast); 0 where one is zero."""
     cross = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
@@ -223,14 +243,20 @@ class PathGainStrategy:
     resolve_square: float = 0.05       # [m] M̂ counts as a square below this side difference
     resolve_span: float = 0.10         # [m] a pair is settled once the sensor moved this across
     opening: float = 0.25              # travel [m] before two pairs are resolved along one axis
+    resolve_replan: float = 0.06       # [m] replan this soon after a resolving move
+    heard_count: int = 3               # echoes a side of M̂ must explain to count as heard
+    heard_tolerance: float = 0.02      # [m] an echo explains a side within this
+    optimism: float = 0.4              # [m] unheard sides pushed out for the gain, during memory
     name: str = "pathgain"
     multi_step: bool = True
     _last_sensor: FloatArray | None = field(default=None, repr=False)
     _last_goal: FloatArray | None = field(default=None, repr=False)
     _heading: FloatArray | None = field(default=None, repr=False)
+    _placement: FloatArray | None = field(default=None, repr=False)
     _travelled: float = field(default=0.0, repr=False)
     _seen: list[FloatArray] = field(default_factory=list, repr=False)
     _sides: list[tuple[FloatArray, FloatArray]] = field(default_factory=list, repr=False)
+    replan_step: float | None = field(default=None, repr=False)   # read by the loop
 
     def scores(self, context: PlanningContext) -> FloatArray:
         """J of every candidate (max over its second goals); needs context.plate_estimate."""
@@ -297,6 +323,22 @@ class PathGainStrategy:
         except GeometryError:
             return plate
 
+    def optimistic(self, plate: Plate, echoes: FloatArray | None) -> Plate:
+        """M̂ for the gain: during the first `memory` of travel, every side that fewer than
+        `heard_count` mapped echoes explain (`side_support`) pushed out by `optimism`. An
+        unheard side only hugs the known region (the estimate has nothing beyond it), so
+        the plate may well go on there; a side that many echoes touch is where it ends."""
+        if self._travelled >= self.memory or echoes is None or self.optimism <= 0.0:
+            return plate
+        unheard = side_support(plate, echoes, self.heard_tolerance) < self.heard_count
+        if not unheard.any():
+            return plate
+        r, theta = plate.lines
+        try:
+            return Plate.from_lines(r + self.optimism * unheard, theta)
+        except GeometryError:
+            return plate
+
     def ambiguous(self, plate: Plate, s: FloatArray) -> FloatArray:
         """Normals (A, 2) of the pairs still to resolve: `ambiguous_axes`, during the first
         `resolve_limit` of travel; unless M̂ is a square, only the pairs across which the
@@ -324,6 +366,9 @@ class PathGainStrategy:
         resolving move while the sensor is midway between opposite sides, else argmax J
         (the thesis utility with M̂ when no path is expected to gain anything)."""
         s = np.asarray(context.sensor_xy, dtype=float)
+        if self._placement is None and context.heading is not None:
+            self._placement = np.array([np.cos(context.heading), np.sin(context.heading)])
+            self._heading = self._placement
         if self._last_sensor is not None:
             move = s - self._last_sensor
             self._travelled += float(np.hypot(*move))
@@ -333,13 +378,16 @@ class PathGainStrategy:
         self._seen.append(s.copy())
         plate = context.plate_estimate
         axes = np.zeros((0, 2)) if plate is None else self.ambiguous(plate, s)
+        # a move along one axis settles the pair within a few measurements: replan soon
+        self.replan_step = (self.resolve_replan if len(axes) and self._travelled >= self.opening
+                            else None)
         if plate is None:
             k = argmax_random_tie(utilities(context, None, self.alpha), rng)
         elif len(axes):
             across = self.across(np.asarray(context.candidates, dtype=float) - s, axes)
             depth = plate.signed_distance(context.candidates)
-            turn = (np.zeros(len(depth)) if self._heading is None
-                    else _angle(self._heading[None, :], context.candidates - s))
+            turn = (np.zeros(len(depth)) if self._placement is None
+                    else _angle(self._placement[None, :], context.candidates - s))
             k = argmax_random_tie(across + self.resolve_depth * depth - self.resolve_turn * turn,
                                   rng)
         else:
@@ -349,7 +397,8 @@ class PathGainStrategy:
                 idx = np.linspace(0, len(cand) - 1, self.max_candidates).round().astype(int)
                 idx = np.unique(idx)
             sub = PlanningContext(cand[idx], s, context.probability, context.spec,
-                                  self.remembered(plate), context.plate_true)
+                                  self.optimistic(self.remembered(plate), context.echoes),
+                                  context.plate_true)
             score = self.scores(sub)
             if not np.any(score > 0):
                 k = argmax_random_tie(utilities(context, context.plate_estimate, self.alpha),

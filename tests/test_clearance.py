@@ -186,3 +186,12 @@ def test_dataclass_replace_keeps_the_rest() -> None:
     obs = EchoObservation(np.arange(3.0), np.ones(3), np.ones(3), 0.2)
     gated = dataclasses.replace(obs, first_echo=None)
     assert gated.first_echo is None and gated.envelope is obs.envelope
+
+
+def test_echoes_lists_the_mapped_echoes_as_heard() -> None:
+    grid = ClearanceGrid(SPEC, tolerance=0.02)
+    assert grid.echoes().shape == (0, 3)
+    grid.update([0.5, 0.5], 0.30)
+    grid.update([0.52, 0.5], 0.05, short=True)      # folded into K, not mapped: not listed
+    grid.update([0.54, 0.5], 0.40)                   # clipped to 0.34 in K, listed as heard
+    assert np.allclose(grid.echoes(), [[0.5, 0.5, 0.30], [0.54, 0.5, 0.40]])

@@ -5,11 +5,18 @@ import numpy as np
 import pytest
 
 from explorer.loop import run_exploration
-from explorer.strategies import STRATEGIES, PlanningContext, make_strategy, utilities
+from explorer.strategies import (
+    STRATEGIES,
+    PlanningContext,
+    make_strategy,
+    replan_distance,
+    utilities,
+)
 from explorer.strategies_lookahead import (
     PathGainStrategy,
     ambiguous_axes,
     gain_cells,
+    side_support,
     swept_cells,
 )
 from explorer.utility import gain_radius, information_gain
@@ -163,3 +170,67 @@ def test_seed_0_reaches_80_percent_within_1_15_m():
                                          "explorer.max_distance": 1.15})
     r = run_exploration(config)
     assert r.coverage[-1] >= 0.8 and r.min_edge_distance_m >= 0.05
+
+
+def test_side_support_counts_the_echoes_that_touch_each_side():
+    # echoes along the diagonal of a 1 × 1 square from the corner: every disk touches the
+    # left and bottom sides; only the one at the centre also touches right and top
+    square = Plate.rectangle(1.0, 1.0)
+    t = np.array([0.2, 0.28, 0.36, 0.44, 0.5])
+    echoes = np.column_stack([t, t, t])
+    r, theta = square.lines
+    normals = np.round(np.column_stack([np.cos(theta), np.sin(theta)]), 6)
+    counts = {tuple(n): c for n, c in zip(normals, side_support(square, echoes, 0.02),
+                                                      strict=True)}
+    assert counts[(-1.0, 0.0)] == 5 and counts[(0.0, -1.0)] == 5
+    assert counts[(1.0, 0.0)] == 1 and counts[(0.0, 1.0)] == 1
+
+
+def test_unheard_sides_are_pushed_out_for_the_gain_during_the_opening():
+    square = Plate.rectangle(1.0, 1.0)
+    t = np.array([0.2, 0.28, 0.36, 0.44, 0.5])
+    diagonal = np.column_stack([t, t, t])
+    strategy = PathGainStrategy(heard_count=3, optimism=0.4, memory=0.6)
+    assert np.allclose(strategy.optimistic(square, diagonal).bounds, (0.0, 0.0, 1.4, 1.4))
+    # three echoes from under the top side (d = 1 − y) make it heard: only the right moves
+    up = np.array([[0.5, 0.56, 0.44], [0.5, 0.6, 0.4], [0.5, 0.64, 0.36]])
+    pushed = strategy.optimistic(square, np.vstack([diagonal, up]))
+    assert np.allclose(pushed.bounds, (0.0, 0.0, 1.4, 1.0))
+    strategy._travelled = 0.6                                    # after `memory`
+    assert strategy.optimistic(square, diagonal) is square
+    assert PathGainStrategy(optimism=0.0).optimistic(square, diagonal) is square
+
+
+@pytest.mark.parametrize("heading, expected", [(np.pi / 4, (1, 1)), (-3 * np.pi / 4, (-1, -1)),
+                                               (3 * np.pi / 4, (-1, 1))])
+def test_the_placement_heading_breaks_the_four_way_tie_at_the_start(heading, expected):
+    # one echo at the start: M̂ is the square centred at the sensor, the four diagonals are
+    # equal in every respect but the turn away from the heading the robot was set down with
+    spec = GridSpec((-0.5, -0.5), 0.01, (140, 140))
+    sensor = np.array([0.2, 0.2])
+    square = Plate.rectangle(0.4, 0.4)
+    signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]])
+    cand = sensor + 0.125 * signs
+    prob = np.full(spec.shape, 0.5)
+    for seed in range(5):
+        ctx = PlanningContext(cand, sensor, prob, spec, square, None, heading,
+                              np.array([[0.2, 0.2, 0.2]]))
+        k = PathGainStrategy().choose(ctx, np.random.default_rng(seed))
+        assert tuple(signs[k]) == expected
+
+
+def test_a_one_axis_resolving_move_asks_for_an_early_replan():
+    assert replan_distance(make_strategy("proposed"), 0.2) == 0.2
+    strategy = PathGainStrategy(opening=0.25, resolve_replan=0.06)
+    assert replan_distance(strategy, 0.2) == 0.2                  # nothing chosen yet
+    spec = GridSpec((-0.5, -0.5), 0.01, (200, 200))
+    square = Plate.rectangle(1.0, 1.0)
+    cand = np.array([[0.95, 0.5], [0.5, 0.95], [0.05, 0.5]])
+    ctx = PlanningContext(cand, np.array([0.5, 0.5]), np.full(spec.shape, 0.5), spec, square,
+                          None, np.pi / 4, np.zeros((0, 3)))
+    strategy._last_sensor, strategy._travelled = np.array([0.2, 0.2]), 0.0
+    strategy.choose(ctx, np.random.default_rng(0))               # travelled 0.42 > opening
+    assert replan_distance(strategy, 0.2) == pytest.approx(0.06)
+    strategy._travelled = 0.7                                     # past resolve_limit
+    strategy.choose(ctx, np.random.default_rng(0))
+    assert replan_distance(strategy, 0.2) == 0.2

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from explorer.benchmark import DEFAULT_STRATEGIES
 from explorer.cli.options import add_world_arguments, world_overrides
 from ugw_slam.config import Config
 from ugw_slam.errors import ConfigError
@@ -31,8 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=50,
                         help="explorations per strategy, seeds 0..N-1 (default 50)")
     parser.add_argument("--strategies", type=_strategy_list,
-                        default=["proposed", "closest", "random", "prior"],
-                        help="comma-separated (default proposed,closest,random,prior)")
+                        default=list(DEFAULT_STRATEGIES),
+                        help="comma-separated, from proposed, prior, closest, random, pathgain"
+                        " (default " + ",".join(DEFAULT_STRATEGIES) + "; pathgain is the "
+                        "planner beyond the thesis, docs/planner.md)")
     add_world_arguments(parser)
     g = parser.add_argument_group("execution")
     g.add_argument("--workers", type=int, default=None,

@@ -185,6 +185,11 @@ class ClearanceGrid:
                    out=self.support)
         return retracted
 
+    def echoes(self) -> FloatArray:
+        """(T, 3) sensor position and first echo as heard of every mapped echo, in order."""
+        disks = self._disks[:self._n]
+        return disks[disks[:, 4] == 1.0][:, [0, 1, 3]].copy()
+
     def clearance(self, points: ArrayLike) -> FloatArray:
         """c(x) at each point (negative outside K, −inf before the first echo)."""
         p = as_points(points, "points")
