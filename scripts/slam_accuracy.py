@@ -14,7 +14,9 @@ as an infinite corner error; a run that raises a UgwError counts as failed (wors
 the message in stopped_because). `--outliers 0.1` replaces 10 % of the detected first echoes
 by outliers uniform in OUTLIER_RANGE (seeded per run; the loop's echo gate and the backend
 see them like any echo); `--outlier-rate` instead asks the simulator for spurious echoes in
-the signal (simulation.outlier_rate). Runs go to a process pool (one BLAS thread per worker).
+the signal (simulation.outlier_rate). `--set section.key=value` (repeatable) overrides a
+config value in every run and is echoed as "set" in the JSON line. Runs go to a process pool
+(one BLAS thread per worker).
 Targets for factor-graph: ATE ≤ 2 cm, corner error ≤ 2 cm, coverage ≥ 0.8, no run below
 5 cm from a true edge.
 """
@@ -54,16 +56,18 @@ class OutlierPipeline:
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def one_run(job: tuple[str, int, float, float, float]) -> dict:
+def one_run(job: tuple[str, int, float, float, float, tuple[tuple[str, object], ...]]) -> dict:
     """One exploration; the numbers of its result.json that the summary needs."""
     from explorer.loop import ExplorationRun
     from ugw_slam.config import Config
     from ugw_slam.errors import UgwError
 
-    backend, seed, outlier_rate, outliers, max_distance = job
+    backend, seed, outlier_rate, outliers, max_distance, overrides = job
     cfg = Config().replace(**{"backend.kind": backend, "seed": seed,
                               "simulation.outlier_rate": outlier_rate,
                               "explorer.max_distance": max_distance})
+    if overrides:
+        cfg = cfg.replace(**dict(overrides))
     t0 = time.perf_counter()
     inf = float("inf")
     replaced = 0
@@ -86,6 +90,14 @@ def one_run(job: tuple[str, int, float, float, float]) -> dict:
             "stopped_because": data["stopped_because"], "distance_m": data["distance_m"],
             "outliers_injected": replaced, "steps": data.get("steps", 0),
             "wall_s": time.perf_counter() - t0}
+
+
+def _value(text: str) -> object:
+    """A --set value: JSON when it parses (numbers, true/false, null), else the string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
 
 
 def _stat(values: list[float], worst_is_min: bool = False) -> dict[str, float]:
@@ -131,6 +143,8 @@ def main() -> None:
     ap.add_argument("--max-distance", type=float, default=30.0,
                     help="explorer.max_distance [m] (default as ugw explore)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a config value in every run (repeatable)")
     ap.add_argument("--per-run", action="store_true",
                     help="also print every run's numbers (one JSON line each) on stderr")
     args = ap.parse_args()
@@ -139,7 +153,17 @@ def main() -> None:
     if unknown or args.runs < 1 or args.workers < 1 or not 0.0 <= args.outliers <= 1.0:
         ap.error(f"need runs ≥ 1, workers ≥ 1, 0 ≤ outliers ≤ 1 and backends from {BACKENDS}; "
                  f"got {unknown}")
-    jobs = [(b, args.seed + k, args.outlier_rate, args.outliers, args.max_distance)
+    if any("=" not in o for o in args.set):
+        ap.error(f"--set needs SECTION.KEY=VALUE, got {args.set}")
+    overrides = tuple((k, _value(v)) for k, v in (o.split("=", 1) for o in args.set))
+    from ugw_slam.config import Config
+    from ugw_slam.errors import UgwError
+
+    try:  # a bad key or value is named here, not in a worker's traceback
+        Config().replace(**dict(overrides))
+    except UgwError as exc:
+        ap.error(f"--set: {exc}")
+    jobs = [(b, args.seed + k, args.outlier_rate, args.outliers, args.max_distance, overrides)
             for b in backends for k in range(args.runs)]
     for k in SINGLE_THREAD_ENV:
         os.environ.setdefault(k, "1")  # inherited by the spawned workers
@@ -150,8 +174,11 @@ def main() -> None:
         for r in results:
             print(json.dumps(r), file=sys.stderr)
     for b in backends:
-        print(json.dumps(summary(b, [r for r in results if r["backend"] == b],
-                                 args.outlier_rate, args.outliers)), flush=True)
+        line = summary(b, [r for r in results if r["backend"] == b], args.outlier_rate,
+                       args.outliers)
+        if overrides:
+            line["set"] = dict(overrides)
+        print(json.dumps(line), flush=True)
 
 
 if __name__ == "__main__":

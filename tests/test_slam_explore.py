@@ -74,3 +74,28 @@ def test_explore_cli_writes_slam_fields_and_tum(tmp_path):
     _, true = read_tum(out / "trajectory_true.tum")
     assert len(t) == len(poses) == len(true) == data["steps"]
     np.testing.assert_allclose(poses, data["trajectory"]["estimate"], atol=1e-6)
+
+
+#: settings that fix the two worst runs of the default plate (issue 6): echo factors weighted
+#: as 3 mm instead of the default 1 cm, maps rebuilt when a smoothed sensor position moved by
+#: more than 1 cm instead of 3 cm. Not the defaults: with 10 % outlier echoes they came out
+#: slightly worse on the 20-run means, and the EKF (same echo std) less safe
+FIXED = {"backend.echo_range_sigma": 0.003, "backend.rebuild_tolerance": 0.01}
+
+
+@pytest.mark.parametrize("seed", [11, 6])
+def test_worst_runs_of_the_default_plate_with_accurate_echo_weights(seed):
+    """The two worst runs of `slam_accuracy.py --runs 20 --seed 0` with the defaults.
+    Seed 11: with echoes weighted as 1 cm (the pursuit detector's first echo is good to
+    ~0.3 mm) the odometry scale bias came out −5.5 % for a true −3.3 %, stretching trajectory
+    and plate: ATE 2.34 cm, corners 3.32 cm. Seed 6 (corners 2.54 cm; 3.22 cm with the 3 mm
+    std alone): the scored rectangle came from maps built at poses up to 1.9 cm from the
+    final smoothed ones, below the 3 cm rebuild tolerance (1.60 cm rebuilt at the final
+    poses)."""
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": seed, **FIXED})
+    fg = run_exploration(cfg).to_json()
+    # measured: seed 11 ATE 0.85 cm, corners 1.37 cm; seed 6 ATE 0.68 cm, corners 1.39 cm
+    assert fg["ate_rmse_m"] <= 0.012
+    assert fg["max_corner_error_m"] <= 0.018
+    assert fg["max_corner_error_aligned_m"] <= 0.006   # 0.34 / 0.22 cm (defaults: 0.81 / 1.08)
+    assert fg["coverage"] >= 0.9 and fg["min_edge_distance_m"] >= 0.1

@@ -26,7 +26,13 @@ Factors:
 - PriorFactorVector on m from the rectangle estimate passed to `initialize_plate` (once);
 - echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust noise
   (backend.robust_kernel: Cauchy by default, whose influence falls off for large residuals,
-  so outliers inside the gate barely move the estimate; Huber's stays constant).
+  so outliers inside the gate barely move the estimate; Huber's stays constant). The echo
+  std backend.echo_range_sigma (1 cm) is ~30× the pursuit detector's first-echo error
+  (~0.3 mm, README): with it the odometry scale bias, which only the echoes observe, can come
+  out 2 % off (slam_accuracy seed 11: −5.5 % for a true −3.3 %; ATE 2.3 cm, corners 3.3 cm),
+  while 3 mm gives 0.9 and 1.4 cm there (tests/test_slam_explore.py) but, with the Cauchy
+  scale huber_k·σ shrinking to 4 mm, slightly worse means with 10 % outlier echoes and a
+  less safe EKF (which shares the std); see the issue 6 notes before changing the default.
   Association: the first echo to the nearest edge under the current estimate — unless it is
   longer than that prediction by more than missed_echo_gate and another edge predicts it
   within missed_echo_gate (the nearest echo was missed, e.g. two equally far edges
