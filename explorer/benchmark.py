@@ -275,7 +275,15 @@ class BenchmarkResult:
 
     @property
     def thesis(self) -> tuple[str, dict[str, dict[float, tuple[float, float]]]]:
-        return THESIS[self.config.explorer.grid]
+        """The thesis table of this grid, or none when the set-up is not the thesis' (its
+        1.7 × 1.0 m plate, start (0.2, 0.2) m, point robot, ground-truth poses)."""
+        cfg = self.config
+        if ((cfg.plate.width, cfg.plate.height, cfg.explorer.start_x, cfg.explorer.start_y)
+                != (1.7, 1.0, 0.2, 0.2) or cfg.robot.kind != "particle"
+                or cfg.backend.kind != "ground-truth"):
+            return ("none (the thesis simulated the 1.7 × 1.0 m plate from (0.2, 0.2) m with "
+                    "a point robot and ground-truth poses)", {})
+        return THESIS[cfg.explorer.grid]
 
     @property
     def unsafe_runs(self) -> list[RunRecord]:

@@ -131,6 +131,17 @@ def test_inplate_grid_uses_table_4_1_and_flags_unsafe_runs():
     assert "DEFECT" in bm.table_markdown(res)
 
 
+@pytest.mark.parametrize("override", [{"plate.width": 3.0, "plate.height": 1.5},
+                                      {"robot.kind": "unicycle"},
+                                      {"backend.kind": "factor-graph"}])
+def test_no_thesis_columns_beside_a_set_up_the_thesis_did_not_simulate(override):
+    res = bm.run_benchmark(Config().replace(**override), ["proposed"], 2, run_fn=fake_run,
+                           workers=1, progress=False, oracle=False)
+    row = bm.table_rows(res)[0]
+    assert row["thesis c70 [m]"] == "—" and row["source"] == "—"
+    assert "Thesis columns: none" in bm.table_markdown(res)
+
+
 def test_bad_arguments():
     with pytest.raises(bm.ConfigError, match="--runs"):
         bm.run_jobs(Config(), ["proposed"], 0, run_fn=fake_run)
