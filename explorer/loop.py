@@ -442,6 +442,18 @@ class ExplorationRun:
         self.rebuilds += 1
         self._safe = None
 
+    def _map_at_final_poses(self) -> None:
+        """End of a SLAM run: rebuild the mapper at the final smoothed poses, so that the
+        reported rectangle belongs to the final trajectory (during the run the maps follow
+        it only when a sensor position moved by more than backend.rebuild_tolerance)."""
+        poses = self.backend.poses()
+        observations = list(self.mapper.observations)
+        current = sensor_position(poses, self.robot.sensor_offset).reshape(-1, 2)
+        if (not len(observations) or len(current) != len(observations)
+                or not np.all(self.spec.contains(current))):
+            return
+        self.mapper.rebuild(current, observations)
+
     def _needs_reseed(self, plate: Plate | None) -> bool:
         """The landmark was seeded from a wrong rectangle (typically a ghost edge from a
         second-order echo, stable while the robot moves parallel to it): the mapper's
@@ -742,6 +754,8 @@ class ExplorationRun:
     def result(self, stopped: str) -> ExplorationResult:
         """The run so far as an `ExplorationResult` that stopped because of `stopped`."""
         ex = self.config.explorer
+        if self.slam:
+            self._map_at_final_poses()
         estimate = self.mapper.estimate()
         t = self.trace
         result = ExplorationResult(

@@ -99,3 +99,25 @@ def test_worst_runs_of_the_default_plate_with_accurate_echo_weights(seed):
     assert fg["max_corner_error_m"] <= 0.018
     assert fg["max_corner_error_aligned_m"] <= 0.006   # 0.34 / 0.22 cm (defaults: 0.81 / 1.08)
     assert fg["coverage"] >= 0.9 and fg["min_edge_distance_m"] >= 0.1
+
+
+def test_the_reported_plate_is_mapped_at_the_final_smoothed_poses():
+    # seed 8 of slam_accuracy: during the run the maps follow the smoothed trajectory only
+    # when a sensor position moved by > backend.rebuild_tolerance (3 cm), so at the end they
+    # were built at poses up to 1.9 cm from the final ones (corner error 3.70 cm scored;
+    # 1.6 mm after this 3 m run)
+    from explorer.loop import ExplorationRun
+    from ugw_slam.geometry import sensor_position
+    from ugw_slam.mapping.mapper import PlateMapper
+
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 8,
+                              "explorer.max_distance": 3.0})
+    run = ExplorationRun(cfg, None, None)
+    result = run.run(False)
+    stale = sensor_position(np.array(run._map_poses), run.robot.sensor_offset)
+    final = sensor_position(run.backend.poses(), run.robot.sensor_offset)
+    assert np.hypot(*(final - stale).T).max() > 0.001      # the maps were behind the poses
+    fresh = PlateMapper(cfg, run.spec, grid=cfg.explorer.grid)
+    fresh.rebuild(final, list(run.mapper.observations))
+    np.testing.assert_allclose(result.plate_estimate.corners, fresh.estimate().plate.corners,
+                               atol=1e-9)
