@@ -588,11 +588,12 @@ class ExplorationRun:
                 safe: NDArray[np.bool_]) -> tuple[FloatArray, Path] | None:
         """The strategy's goal among the candidates and a safe path to it; a goal the path
         planner cannot serve is set aside and the strategy asked again."""
+        heading, echoes = self.heading_estimate(), self.clearance.echoes()
         while candidates.any():
             idx = np.flatnonzero(candidates)
             ctx = PlanningContext(fr.xy[idx], self.sensor_est, self.mapper.probability,
                                   self.spec, self.state.plate_estimate, self.plate,
-                                  self.heading_estimate(), self.clearance.echoes())
+                                  heading, echoes)
             k = idx[self.strategy.choose(ctx, self.plan_rng)]
             path = plan_path(safe, self.spec, self.sensor_est, fr.xy[k],
                              tail=self.margin + 3 * self.spec.cell)

@@ -210,6 +210,18 @@ def side_support(plate: Plate, echoes: FloatArray, tolerance: float) -> NDArray[
     return np.count_nonzero(np.abs(dist - e[:, 2:3]) < tolerance, axis=0)
 
 
+def _with_sides(plate: Plate, r: FloatArray) -> Plate:
+    """M̂ with its side offsets replaced by `r` (same angles); M̂ itself when nothing
+    moved or the lines bound no rectangle."""
+    r_now, theta = plate.lines
+    if np.allclose(r, r_now):
+        return plate
+    try:
+        return Plate.from_lines(r, theta)
+    except GeometryError:
+        return plate
+
+
 def _angle(u: FloatArray, v: FloatArray) -> FloatArray:
     """Unsigned angle between direction vectors (broadcast); 0 where one is zero."""
     cross = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
@@ -316,12 +328,7 @@ class PathGainStrategy:
             gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - t_old[None, :]))))
             far = np.where(gap < np.deg2rad(3.0), r_old[None, :], -np.inf).max(axis=1)
             out = np.maximum(out, far)
-        if np.allclose(out, r):
-            return plate
-        try:
-            return Plate.from_lines(out, theta)
-        except GeometryError:
-            return plate
+        return _with_sides(plate, out)
 
     def optimistic(self, plate: Plate, echoes: FloatArray | None) -> Plate:
         """M̂ for the gain: during the first `memory` of travel, every side that fewer than
@@ -331,13 +338,7 @@ class PathGainStrategy:
         if self._travelled >= self.memory or echoes is None or self.optimism <= 0.0:
             return plate
         unheard = side_support(plate, echoes, self.heard_tolerance) < self.heard_count
-        if not unheard.any():
-            return plate
-        r, theta = plate.lines
-        try:
-            return Plate.from_lines(r + self.optimism * unheard, theta)
-        except GeometryError:
-            return plate
+        return _with_sides(plate, plate.lines[0] + self.optimism * unheard)
 
     def ambiguous(self, plate: Plate, s: FloatArray) -> FloatArray:
         """Normals (A, 2) of the pairs still to resolve: `ambiguous_axes`, during the first
