@@ -27,16 +27,18 @@ sensor path lengths. The result is a deterministic function of the configuration
 
 SLAM mode (backend.kind ≠ ground-truth: dead-reckoning, factor-graph, ekf). There is no
 tracker: the robot reports drifting wheel odometry (`WheelOdometry`, explorer/robot.py) and
-the pose backend (ugw_slam.backends) turns the odometry increment and the first echo of each
-measurement into pose estimates, starting from the known start pose. Everything that decides
-(mapper, clearance bound, echo gate, frontiers, strategy, path planning) sees only the
-backend's current estimate; the robot executes the planned motion relative to where it
-believes it is, so its true path is the plan moved by the estimate's error. The beamforming
-rectangle seeds the backend's plate landmark once `PlateStability` holds, and whenever the
-smoothed trajectory moves by more than backend.rebuild_tolerance (`trajectory_moved`), the
+the pose backend (ugw_slam.backends) turns the odometry increment and the first echo of
+each measurement (and the second one, with backend.further_echoes) into pose estimates,
+starting from the known start pose. Everything that decides (mapper, clearance bound, echo
+gate, frontiers, strategy, path planning) sees only the backend's current estimate; the
+robot executes the planned motion relative to where it believes it is, so its true path is
+the plan moved by the estimate's error. The beamforming rectangle seeds the backend's plate
+landmark once `PlateStability` holds, and whenever the smoothed trajectory moves by more
+than backend.rebuild_tolerance (`trajectory_moved`) or the echo gate took an echo back, the
 mapper and the clearance bound are rebuilt from the stored measurements at the backend's
-current sensor positions. Coverage, min_edge_distance_m and trace.sensor_xy use the true
-poses; the result adds the estimated and true trajectories and the SLAM errors
+current sensor positions, replaying the gate's decisions (an echo it retracted or whose
+vote it took leaves the maps too). Coverage, min_edge_distance_m and trace.sensor_xy use
+the true poses; the result adds the estimated and true trajectories and the SLAM errors
 (`slam_errors`: world frame and after SE(2) alignment).
 """
 
@@ -64,7 +66,7 @@ from explorer.robot import PoseSource, Robot, WheelOdometry, make_robot
 from explorer.safeguard import Safeguard
 from explorer.strategies import PlanningContext, Strategy, make_strategy, replan_distance
 from ugw_slam.backends import make_backend
-from ugw_slam.backends.base import PlateStability
+from ugw_slam.backends.base import PlateStability, heard_echoes
 from ugw_slam.backends.trajectory import max_corner_error, slam_errors, trajectory_moved
 from ugw_slam.config import Config
 from ugw_slam.errors import ConfigError, HardwareError
@@ -280,7 +282,13 @@ class ExplorationRun:
         self.replans = 0
         self.rejected = 0
         # the start measurements, held back from the maps until all were taken (`run`)
-        self._held: list[tuple[FloatArray, EchoObservation]] | None = None
+        self._held: list[tuple[FloatArray, EchoObservation, int]] | None = None
+        # SLAM mode: the echo gate's decisions in the order taken, (index into
+        # mapper.observations, echo as heard, disputed as too short) for every first echo it
+        # folded into the clearance bound and (index, None, False) where a veto by a minority
+        # took that echo's vote (clearance.MINORITY_VETOES); a rebuild replays them at the
+        # revised positions (`_rebuild_maps`)
+        self._gate_log: list[tuple[int, float | None, bool]] = []
         self.margin = safety_margin(config)
         self._safe: NDArray[np.bool_] | None = None
         self._reach: tuple[NDArray[np.bool_], FloatArray, ReachMap] | None = None
@@ -308,9 +316,12 @@ class ExplorationRun:
         self.stability = PlateStability.from_config(cfg.backend)
         self.reseed_stability = PlateStability.from_config(cfg.backend)
         self._odometry_from = self._start_pose.copy()
-        self._fed: list[tuple[FloatArray, float | None]] = []  # what the backend was given
+        self._fed: list[tuple[FloatArray, list[float] | None]] = []  # what the backend heard
         self._seeded_at: int | None = None       # measurement index of the landmark seeding
-        self._map_poses: list[FloatArray] = []   # pose estimate each mapped measurement used
+        self._map_poses: list[FloatArray] = []   # pose estimate each measurement was mapped at
+        self._pose_index: list[int] = []         # backend pose of each mapper observation
+        self._gated: list[EchoObservation] = []  # each mapper observation as the gate passed it
+        self._unmap = False                      # the gate retracted an echo the maps still hold
         self._true_poses: list[FloatArray] = []
         self._frame: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self.rebuilds = 0
@@ -330,17 +341,19 @@ class ExplorationRun:
         echo = None if raw is None else raw.first_echo
         mapped = raw is not None
         if self.slam:
-            pose_est = self._estimate_pose(echo)
+            pose_est = self._estimate_pose(heard_echoes(raw, self.config.backend.further_echoes))
             if not self.spec.contains(self.sensor_est[None, :])[0]:
                 return STOP_OFF_GRID
         else:
             tracked = self.safeguard.check_pose(self.tracked_sensor(), self.travelled)
             mapped = mapped and tracked is not None  # a LOST pose or a jump is not mapped
             self.sensor_est = self.sensor_est if tracked is None else tracked
+        pose_k = len(self._fed) - 1 if self.slam else -1
         if mapped and self._held is not None:
-            self._held.append((self.sensor_est.copy(), raw))
+            self._held.append((self.sensor_est.copy(), raw, pose_k))
         elif mapped:
-            self._map(self.sensor_est, raw, self.verdict(self.sensor_est, raw))
+            verdict = self.verdict(self.sensor_est, raw, self.mapper.count)
+            self._map(self.sensor_est, raw, verdict, pose_k)
         stop = self.safeguard.stop_reason()
         if stop:
             return stop
@@ -390,14 +403,17 @@ class ExplorationRun:
         return None
 
     # -- SLAM mode --------------------------------------------------------------------
-    def _estimate_pose(self, first_echo: float | None) -> FloatArray:
-        """Odometry increment since the last measurement and the first echo to the backend;
+    def _estimate_pose(self, echoes: list[float] | None) -> FloatArray:
+        """Odometry increment since the last measurement and the echoes to the backend
+        (every detected one: its own association, gate and robust kernel judge it; fed only
+        the echoes the loop's gate passed, it lost the farther edge's echoes heard while the
+        nearest one was in the blind range, drifted 7 cm and stopped inconsistent, seed 12);
         sets the believed sensor position and the true→estimate frame map; returns the pose."""
         pose_true = np.array(self.robot.pose, dtype=float)
         u = self.odometry.increment(self._odometry_from, pose_true, self.odo_rng)
         self._odometry_from = pose_true
-        self.backend.add(u, first_echo)
-        self._fed.append((u, first_echo))
+        self.backend.add(u, echoes)
+        self._fed.append((u, echoes))
         self._true_poses.append(pose_true)
         return self._set_belief(self.backend.current_pose())
 
@@ -427,32 +443,49 @@ class ExplorationRun:
         mapped = sensor_position(np.array(self._map_poses), offset)
         current = sensor_position(poses, offset)
         zeros = np.zeros((len(poses), 1))
-        if not trajectory_moved(np.hstack([mapped, zeros]), np.hstack([current, zeros]),
-                                self.config.backend.rebuild_tolerance):
+        if not self._unmap and not trajectory_moved(
+                np.hstack([mapped, zeros]), np.hstack([current, zeros]),
+                self.config.backend.rebuild_tolerance):
             return
-        if not np.all(self.spec.contains(current)):
-            return  # keep the old maps rather than drop measurements off the grid
-        observations = list(self.mapper.observations)
-        self.mapper.rebuild(current, observations)
-        self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
-        for xy, obs in zip(current, observations, strict=True):
-            self.clearance.update(xy, obs.first_echo)
+        if self._rebuild_maps(poses):
+            self._set_belief(poses[-1])
+            self.rebuilds += 1
+
+    def _rebuild_maps(self, poses: FloatArray) -> bool:
+        """Clearance bound and mapper rebuilt from the stored measurements at the sensor
+        positions of `poses`. The clearance bound replays the echo gate's decisions as they
+        were taken (`_gate_log`: dropped echoes stay out, disputed ones stay disputed), not
+        the gate again at the new positions; the mapper gets every echo the replay neither
+        retracted nor took the vote of (a too-long echo the gate let pass and a later one
+        took back must leave the grid too: its free disk beyond the edge moved the
+        rectangle's edge out past it, 86 cm corner error with 10 % outlier echoes). False
+        (maps kept) when a position is off the grid: better the old maps than measurements
+        dropped."""
+        if not self._pose_index:
+            return False
+        at = sensor_position(poses[np.array(self._pose_index)], self.robot.sensor_offset)
+        if not np.all(self.spec.contains(at)):
+            return False
         self._map_poses = list(poses)
-        self._set_belief(poses[-1])
-        self.rebuilds += 1
-        self._safe = None
+        self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
+        for k, echo, short in self._gate_log:
+            if echo is None:
+                self.clearance.unvote(k)
+            else:
+                self.clearance.update(at[k], echo, short=short, tag=k)
+        out = {*self.clearance.retracted_tags, *self.clearance.unvoted_tags}
+        observations = [dataclasses.replace(obs, first_echo=None)
+                        if k in out and obs.first_echo is not None else obs
+                        for k, obs in enumerate(self._gated)]
+        self.mapper.rebuild(at, observations)
+        self._safe, self._unmap = None, False
+        return True
 
     def _map_at_final_poses(self) -> None:
-        """End of a SLAM run: rebuild the mapper at the final smoothed poses, so that the
-        reported rectangle belongs to the final trajectory (during the run the maps follow
-        it only when a sensor position moved by more than backend.rebuild_tolerance)."""
-        poses = self.backend.poses()
-        observations = list(self.mapper.observations)
-        current = sensor_position(poses, self.robot.sensor_offset).reshape(-1, 2)
-        if (not len(observations) or len(current) != len(observations)
-                or not np.all(self.spec.contains(current))):
-            return
-        self.mapper.rebuild(current, observations)
+        """End of a SLAM run: the maps rebuilt at the final smoothed poses, so that the
+        reported rectangle belongs to the final trajectory (during the run they follow it
+        only when a sensor position moved by more than backend.rebuild_tolerance)."""
+        self._rebuild_maps(self.backend.poses())
 
     def _needs_reseed(self, plate: Plate | None) -> bool:
         """The landmark was seeded from a wrong rectangle (typically a ghost edge from a
@@ -489,29 +522,47 @@ class ExplorationRun:
         rot, true_xy, est_xy = self._frame
         return rot.T @ (point - est_xy) + true_xy
 
-    def verdict(self, xy: FloatArray, obs: EchoObservation) -> Verdict:
+    def verdict(self, xy: FloatArray, obs: EchoObservation, index: int) -> Verdict:
         """The echo gate on one first echo (`ClearanceGrid.offer`: the edge distance is
-        1-Lipschitz, e(s) ≤ d*_k + |s − s_k|)."""
-        return self.clearance.offer(xy, obs.first_echo, self.config.explorer.echo_gate)
+        1-Lipschitz, e(s) ≤ d*_k + |s − s_k|), for the measurement that will be the mapper's
+        `index`-th; in SLAM mode its decision is logged for the rebuilds."""
+        echo = obs.first_echo
+        unvoted = len(self.clearance.unvoted_tags)
+        verdict = self.clearance.offer(xy, echo, self.config.explorer.echo_gate, tag=index)
+        if not self.slam:
+            return verdict
+        if echo is not None and not verdict.dropped:
+            self._gate_log.append((index, float(echo), verdict.mapped is None))
+        for k in self.clearance.unvoted_tags[unvoted:]:
+            self._gate_log.append((k, None, False))
+            self._unmap = True
+        return verdict
 
-    def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict) -> None:
-        """Map one measurement as the gate judged it: the mapper sees "no echo" for a first
-        echo dropped or disputed; dropped echoes and retracted disks count as rejected."""
+    def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict,
+             pose_index: int) -> None:
+        """Map one measurement (taken at backend pose `pose_index` in SLAM mode) as the gate
+        judged it: the mapper sees "no echo" for a first echo dropped or disputed; dropped
+        echoes and retracted disks count as rejected."""
         if verdict.mapped != obs.first_echo:
             obs = dataclasses.replace(obs, first_echo=verdict.mapped)
         self.mapper.update(xy, obs)
+        if self.slam:
+            self._pose_index.append(pose_index)
+            self._gated.append(obs)
+            self._unmap = self._unmap or verdict.retracted > 0
         self.rejected += verdict.dropped + verdict.retracted
         self.safeguard.note_echo(verdict.dropped or verdict.retracted > 0)
         self._safe = None
 
-    def _map_start(self, held: list[tuple[FloatArray, EchoObservation]]) -> None:
+    def _map_start(self, held: list[tuple[FloatArray, EchoObservation, int]]) -> None:
         """Map the start measurements, held back until all were taken: the gate hears them
         in `start_order` (a too-short or too-long first echo would otherwise be the only
         voter on the next ones), the mapper gets them in the order taken."""
-        order = start_order([obs.first_echo for _, obs in held])
-        verdicts = {k: self.verdict(*held[k]) for k in order}
-        for k, (xy, obs) in enumerate(held):
-            self._map(xy, obs, verdicts[k])
+        order = start_order([obs.first_echo for _, obs, _ in held])
+        first = self.mapper.count
+        verdicts = {k: self.verdict(held[k][0], held[k][1], first + k) for k in order}
+        for k, (xy, obs, pose_k) in enumerate(held):
+            self._map(xy, obs, verdicts[k], pose_k)
 
     def safe(self) -> NDArray[np.bool_]:
         """Cells the sensor may cross now (cached until the next measurement)."""

@@ -11,12 +11,13 @@ error, the smallest coverage and the smallest true edge distance). ate_rmse_m an
 max_corner_error_m are in the world frame (the targets); "..._aligned" after the SE(2)
 alignment of the estimated onto the true trajectory. A run without a plate estimate counts
 as an infinite corner error; a run that raises a UgwError counts as failed (worst numbers,
-the message in stopped_because). `--outliers 0.1` replaces 10 % of the detected first echoes
-by outliers uniform in OUTLIER_RANGE (seeded per run; the loop's echo gate and the backend
-see them like any echo); `--outlier-rate` instead asks the simulator for spurious echoes in
-the signal (simulation.outlier_rate). `--set section.key=value` (repeatable) overrides a
-config value in every run and is echoed as "set" in the JSON line. Runs go to a process pool
-(one BLAS thread per worker).
+the message in stopped_because). `--outliers 0.1` replaces 10 % of the detected first
+echoes, and on separate draws 10 % of the second echoes (which the backend hears with
+backend.further_echoes), by outliers uniform in OUTLIER_RANGE (seeded per run; the loop's
+echo gate and the backend see them like any echo); `--outlier-rate` instead asks the
+simulator for spurious echoes in the signal (simulation.outlier_rate). `--set
+section.key=value` (repeatable) overrides a config value in every run and is echoed as "set"
+in the JSON line. Runs go to a process pool (one BLAS thread per worker).
 Targets for factor-graph: ATE ≤ 2 cm, corner error ≤ 2 cm, coverage ≥ 0.8, no run below
 5 cm from a true edge.
 """
@@ -41,18 +42,31 @@ OUTLIER_RANGE = (0.1, 1.5)
 
 class OutlierPipeline:
     """The sensing pipeline with a share `rate` of its first echoes (where one was detected)
-    replaced by a uniform draw from OUTLIER_RANGE."""
+    replaced by a uniform draw from OUTLIER_RANGE, and on its own draw the same share of the
+    second echoes (the further echo the backend hears with backend.further_echoes).
+    `replaced` counts the first echoes replaced."""
 
     def __init__(self, pipeline, rate: float, rng: np.random.Generator) -> None:
         self.pipeline, self.rate, self.rng = pipeline, rate, rng
         self.replaced = 0
 
+    def _draw(self, echo: float) -> tuple[float, bool]:
+        if self.rng.random() < self.rate:
+            return float(self.rng.uniform(*OUTLIER_RANGE)), True
+        return echo, False
+
     def process(self, signal):
         obs = self.pipeline.process(signal)
-        if obs.first_echo is not None and self.rng.random() < self.rate:
-            self.replaced += 1
-            return dataclasses.replace(obs, first_echo=float(self.rng.uniform(*OUTLIER_RANGE)))
-        return obs
+        if obs.first_echo is None:
+            return obs
+        first, hit = self._draw(obs.first_echo)
+        self.replaced += hit
+        further = obs.further_echoes
+        if further:
+            further = (self._draw(further[0])[0], *further[1:])
+        return dataclasses.replace(obs, first_echo=first, further_echoes=further)
+
+
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -137,7 +151,8 @@ def main() -> None:
     ap.add_argument("--outlier-rate", type=float, default=0.0,
                     help="share of records with a spurious echo (simulation.outlier_rate)")
     ap.add_argument("--outliers", type=float, default=0.0,
-                    help="share of detected first echoes replaced by uniform(0.1, 1.5) m")
+                    help="share of detected first (and, drawn apart, second) echoes "
+                         "replaced by uniform(0.1, 1.5) m")
     ap.add_argument("--backends", default=",".join(BACKENDS),
                     help="comma-separated subset of " + ", ".join(BACKENDS))
     ap.add_argument("--max-distance", type=float, default=30.0,

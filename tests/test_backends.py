@@ -72,6 +72,11 @@ def test_association_nearest_edge_and_gate() -> None:
     assert associate(s, m, np.array([0.6]), 0.15, False) == []
     assert associate(s, m, np.array([0.2, 0.49, 1.5]), 0.15, True) == [(2, 0.2), (1, 0.49),
                                                                        (0, 1.5)]
+    # a further echo 3 cm off every edge (a second-order ghost) passes the 15 cm gate, not a
+    # 2 cm further-echo gate; the first echo is not held to it
+    assert associate(s, m, np.array([0.23, 0.53]), 0.15, True) == [(2, 0.23), (1, 0.53)]
+    assert associate(s, m, np.array([0.23, 0.53]), 0.15, True,
+                     further_gate=0.02) == [(2, 0.23)]
     with pytest.raises(GeometryError, match="initial_pose"):
         make_backend(Config(), (0.0, 0.0), "dead-reckoning")
 

@@ -90,11 +90,12 @@ def test_a_clipped_disk_is_retracted_by_its_echo_as_heard() -> None:
     enters the hull; the next echo is tested against the echo heard, not the clipped disk:
     0.25 > 0.20 + 0.02 + 2 · 0.005 retracts it, although 0.23 (clipped) would pass."""
     grid = ClearanceGrid(SPEC, tolerance=0.005)
-    grid.update([0.50, 0.5], 0.20)
-    verdict = grid.offer([0.53, 0.5], 0.25, GATE)
+    grid.update([0.50, 0.5], 0.20, tag=0)
+    verdict = grid.offer([0.53, 0.5], 0.25, GATE, tag=1)
     assert verdict.mapped == pytest.approx(0.25) and verdict.retracted == 0
     assert grid.clearance([[0.53, 0.5]])[0] == pytest.approx(0.23 - 0.005, abs=0.002)
-    assert grid.offer([0.55, 0.5], 0.20, GATE).retracted == 1
+    assert grid.offer([0.55, 0.5], 0.20, GATE, tag=2).retracted == 1
+    assert grid.retracted_tags == [1]           # the caller learns which echo was taken back
     assert grid.clearance([[0.53, 0.5]])[0] == pytest.approx(0.20 - 0.005, abs=0.002)
 
 
@@ -161,9 +162,9 @@ def test_gate_echoes_replays_the_loop_decisions() -> None:
     seen: list[tuple[np.ndarray, float | None, float | None]] = []
     map_one = run._map
 
-    def recording_map(xy, obs, verdict):  # type: ignore[no-untyped-def]
+    def recording_map(xy, obs, verdict, pose_index):  # type: ignore[no-untyped-def]
         seen.append((xy.copy(), obs.first_echo, verdict.mapped))
-        map_one(xy, obs, verdict)
+        map_one(xy, obs, verdict, pose_index)
 
     run._map = recording_map  # type: ignore[method-assign]
     run.run(progress=False)
@@ -195,3 +196,45 @@ def test_echoes_lists_the_mapped_echoes_as_heard() -> None:
     grid.update([0.52, 0.5], 0.05, short=True)      # folded into K, not mapped: not listed
     grid.update([0.54, 0.5], 0.40)                   # clipped to 0.34 in K, listed as heard
     assert np.allclose(grid.echoes(), [[0.5, 0.5, 0.30], [0.54, 0.5, 0.40]])
+
+
+def test_a_single_vetoer_loses_the_vote_of_a_too_short_echo() -> None:
+    """Edge at x = 0, the sensor moving away from it 2 cm per measurement: the true echo is
+    x. A too-short 0.214 m at x = 0.30 passes (the second largest lower bound is 0.26 − 0.02
+    − 0.02, minus the gate) and then drops each true echo after it alone: 0.32 > 0.214 +
+    0.02 + gate, while the true echoes' bounds (0.28 + 0.04 + gate, ...) let it pass. Its
+    MINORITY_VETOES-th veto takes its vote, so the next true echo is mapped again."""
+    grid = ClearanceGrid(SPEC, tolerance=0.005)
+    for k, x in enumerate((0.20, 0.22, 0.24, 0.26, 0.28)):
+        assert grid.offer([x, 0.5], x, GATE, tag=k).mapped == pytest.approx(x)
+    assert grid.offer([0.30, 0.5], 0.214, GATE, tag=5).mapped == pytest.approx(0.214)
+    verdicts = [grid.offer([x, 0.5], x, GATE, tag=6 + k)
+                for k, x in enumerate((0.32, 0.34, 0.36))]
+    assert all(v.dropped for v in verdicts) and grid.unvoted_tags == [5]
+    assert grid.offer([0.38, 0.5], 0.38, GATE, tag=9).mapped == pytest.approx(0.38)
+    # the disk stays in K: the clearance at x = 0.30 is still at least 0.214 − tolerance
+    assert grid.clearance([[0.30, 0.5]])[0] >= 0.214 - 0.005 - 1e-9
+
+
+def test_two_too_short_echoes_vetoing_together_lose_their_votes() -> None:
+    """As above with a second too-short echo, 0.234 m at x = 0.32 (mapped too): the true
+    echoes after them are dropped by both, 2 of the 6 neighbours asked, while the other 4 let
+    them pass; after MINORITY_VETOES such drops both lose their votes."""
+    grid = ClearanceGrid(SPEC, tolerance=0.005)
+    for k, x in enumerate((0.20, 0.22, 0.24, 0.26, 0.28)):
+        grid.offer([x, 0.5], x, GATE, tag=k)
+    assert grid.offer([0.30, 0.5], 0.214, GATE, tag=5).mapped is not None
+    assert grid.offer([0.32, 0.5], 0.234, GATE, tag=6).mapped is not None
+    verdicts = [grid.offer([x, 0.5], x, GATE) for x in (0.34, 0.36, 0.38)]
+    assert all(v.dropped for v in verdicts) and sorted(grid.unvoted_tags) == [5, 6]
+    assert grid.offer([0.40, 0.5], 0.40, GATE).mapped == pytest.approx(0.40)
+
+
+def test_a_too_long_run_vetoed_by_several_echoes_keeps_being_dropped() -> None:
+    """The same walk with a farther edge heard instead (true + 0.2 m, the nearest echo
+    missed): every true echo behind vetoes it, so no vote is taken and all are dropped."""
+    grid = ClearanceGrid(SPEC, tolerance=0.005)
+    for k, x in enumerate((0.20, 0.22, 0.24, 0.26, 0.28)):
+        grid.offer([x, 0.5], x, GATE, tag=k)
+    verdicts = [grid.offer([x, 0.5], x + 0.2, GATE) for x in np.arange(0.30, 0.50, 0.02)]
+    assert all(v.dropped for v in verdicts) and grid.unvoted_tags == []

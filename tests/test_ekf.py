@@ -17,7 +17,7 @@ from ugw_slam.errors import GeometryError
 from ugw_slam.geometry import Plate
 
 OFFSET = (0.32, 0.0)
-CFG = BackendConfig(echo_range_sigma=0.004)
+CFG = BackendConfig(ekf_echo_range_sigma=0.004)
 PERTURB = np.array([np.deg2rad(1.0), 0.02, -0.03, 0.03, -0.02])
 
 

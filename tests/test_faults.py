@@ -236,3 +236,27 @@ def test_a_tracker_that_keeps_jumping_stops_the_run():
     assert result.stopped_because == STOP_TRACKER_LOST
     assert run.safeguard.pose_jumps == fault.hits == run.config.explorer.max_pose_losses
     assert not run.mapper.in_plate.any()
+
+
+def test_lost_records_in_slam_mode_map_each_measurement_at_its_own_pose():
+    # a refused record gives the backend a pose (odometry, no echo) but the maps nothing;
+    # a rebuild must still put each stored measurement at its own smoothed pose (before,
+    # it zipped all poses with the fewer observations and raised)
+    from ugw_slam.geometry import sensor_position
+    from ugw_slam.mapping.mapper import PlateMapper
+
+    run, fault = _faulty_run("daq_nan", 0.2, max_distance=2.0,
+                             **{"backend.kind": "factor-graph",
+                                "backend.rebuild_tolerance": 0.001})
+    result = run.run(False)
+    assert result.stopped_because in (STOP_MAX_DISTANCE, "no_valid_frontier")
+    poses = run.backend.poses()
+    assert fault.hits > 0 and run.rebuilds > 0
+    assert run.mapper.count == len(run._pose_index) == len(poses) - fault.hits
+    at = sensor_position(poses[np.array(run._pose_index)], run.robot.sensor_offset)
+    np.testing.assert_allclose(run.mapper.positions, at, atol=1e-12)
+    fresh = PlateMapper(run.config, run.spec, grid=run.config.explorer.grid)
+    fresh.rebuild(at, list(run.mapper.observations))
+    np.testing.assert_allclose(result.plate_estimate.corners, fresh.estimate().plate.corners,
+                               atol=1e-9)
+    assert result.coverage[-1] > 0.5 and result.min_edge_distance_m > 0.05

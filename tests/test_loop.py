@@ -81,12 +81,12 @@ def test_contradicting_echo_is_gated():
     run.measure()                                       # true echo ≈ 0.3 m at the start
     r = np.linspace(0.005, 2.0, 400)
     far = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.9)
-    verdict = run.verdict(run.sensor_est, far)
+    verdict = run.verdict(run.sensor_est, far, run.mapper.count)
     assert verdict.mapped is None and verdict.dropped
-    run._map(run.sensor_est, far, verdict)
+    run._map(run.sensor_est, far, verdict, -1)
     assert run.mapper.observations[-1].first_echo is None and run.rejected == 1
     near = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.31)
-    verdict = run.verdict(run.sensor_est, near)
+    verdict = run.verdict(run.sensor_est, near, run.mapper.count)
     assert verdict.mapped == 0.31 and not verdict.dropped and verdict.retracted == 0
 
 

@@ -76,29 +76,24 @@ def test_explore_cli_writes_slam_fields_and_tum(tmp_path):
     np.testing.assert_allclose(poses, data["trajectory"]["estimate"], atol=1e-6)
 
 
-#: settings that fix the two worst runs of the default plate (issue 6): echo factors weighted
-#: as 3 mm instead of the default 1 cm, maps rebuilt when a smoothed sensor position moved by
-#: more than 1 cm instead of 3 cm. Not the defaults: with 10 % outlier echoes they came out
-#: slightly worse on the 20-run means, and the EKF (same echo std) less safe
-FIXED = {"backend.echo_range_sigma": 0.003, "backend.rebuild_tolerance": 0.01}
-
-
-@pytest.mark.parametrize("seed", [11, 6])
-def test_worst_runs_of_the_default_plate_with_accurate_echo_weights(seed):
-    """The two worst runs of `slam_accuracy.py --runs 20 --seed 0` with the defaults.
-    Seed 11: with echoes weighted as 1 cm (the pursuit detector's first echo is good to
-    ~0.3 mm) the odometry scale bias came out −5.5 % for a true −3.3 %, stretching trajectory
-    and plate: ATE 2.34 cm, corners 3.32 cm. Seed 6 (corners 2.54 cm; 3.22 cm with the 3 mm
-    std alone): the scored rectangle came from maps built at poses up to 1.9 cm from the
-    final smoothed ones, below the 3 cm rebuild tolerance (1.60 cm rebuilt at the final
-    poses)."""
-    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": seed, **FIXED})
+@pytest.mark.parametrize("seed", [11, 16])
+def test_worst_runs_of_the_default_plate(seed):
+    """Two runs of `slam_accuracy.py --runs 20 --seed 0` that missed the 2 cm targets with
+    echoes weighted as 1 cm and the first echo alone. Seed 11: the odometry scale bias, which
+    only the echoes observe, came out −5.5 % for a true −3.3 %, stretching trajectory and
+    plate (ATE 2.34 cm, corners 3.32 cm); the echo std is 3 mm now. Seed 16: a rotation of
+    trajectory and plate about the start of 0.7°, which one edge distance per pose observes
+    only through the odometry (corners 2.3 cm); the second echo pins both coordinates."""
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": seed})
     fg = run_exploration(cfg).to_json()
-    # measured: seed 11 ATE 0.85 cm, corners 1.37 cm; seed 6 ATE 0.68 cm, corners 1.39 cm
-    assert fg["ate_rmse_m"] <= 0.012
+    # measured: seed 11 ATE 0.46 cm, corners 0.81 cm; seed 16 ATE 0.78 cm, corners 1.48 cm
+    assert fg["ate_rmse_m"] <= 0.01
     assert fg["max_corner_error_m"] <= 0.018
-    assert fg["max_corner_error_aligned_m"] <= 0.006   # 0.34 / 0.22 cm (defaults: 0.81 / 1.08)
+    assert fg["max_corner_error_aligned_m"] <= 0.004   # 0.21 / 0.05 cm
     assert fg["coverage"] >= 0.9 and fg["min_edge_distance_m"] >= 0.1
+    if seed == 16:  # with the first echo alone it is rotated again: corners 2.25 cm
+        alone = run_exploration(cfg.replace(**{"backend.further_echoes": False})).to_json()
+        assert alone["max_corner_error_m"] > fg["max_corner_error_m"] + 0.005
 
 
 def test_the_reported_plate_is_mapped_at_the_final_smoothed_poses():
@@ -113,11 +108,84 @@ def test_the_reported_plate_is_mapped_at_the_final_smoothed_poses():
     cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 8,
                               "explorer.max_distance": 3.0})
     run = ExplorationRun(cfg, None, None)
+    seen = {}
+    final_rebuild = run._map_at_final_poses
+
+    def spy():
+        seen["stale"] = np.array(run._map_poses)
+        final_rebuild()
+
+    run._map_at_final_poses = spy
     result = run.run(False)
-    stale = sensor_position(np.array(run._map_poses), run.robot.sensor_offset)
+    stale = sensor_position(seen["stale"], run.robot.sensor_offset)
     final = sensor_position(run.backend.poses(), run.robot.sensor_offset)
     assert np.hypot(*(final - stale).T).max() > 0.001      # the maps were behind the poses
     fresh = PlateMapper(cfg, run.spec, grid=cfg.explorer.grid)
     fresh.rebuild(final, list(run.mapper.observations))
     np.testing.assert_allclose(result.plate_estimate.corners, fresh.estimate().plate.corners,
                                atol=1e-9)
+
+
+def test_a_rebuild_replays_the_gate_and_takes_retracted_echoes_out_of_the_maps():
+    """A too-long first echo that passed the gate and that a later echo retracted from the
+    clearance hull must leave the occupancy grid too: its free disk beyond the edge pushed
+    the rectangle's edge out past it (slam_accuracy --outliers 0.1, seed 1: 86 cm corner
+    error). A dropped echo stays dropped at the rebuild, and the disks are re-placed at the
+    smoothed positions."""
+    from explorer.loop import ExplorationRun
+    from ugw_slam.observation import EchoObservation
+
+    cfg = Config().replace(**{**SMALL, "backend.kind": "factor-graph",
+                              "explorer.max_distance": 0.3})
+    run = ExplorationRun(cfg, None, None)
+    run.run(False)
+    r = np.linspace(0.005, 2.0, 400)
+    xy, k = run.sensor_est.copy(), len(run._fed) - 1
+    true = float(run.plate.signed_distance(run.robot.sensor_xy[None, :])[0])
+
+    def offer(echo):
+        obs = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), echo)
+        verdict = run.verdict(xy, obs, run.mapper.count)
+        run._map(xy, obs, verdict, k)
+        return verdict
+
+    long = offer(true + 0.028)                 # within the 3 cm gate: passes, mapped
+    assert long.mapped == pytest.approx(true + 0.028)
+    assert offer(true + 1.0).dropped           # far too long: dropped
+    # 2 cm short, within the gate: shows the first one too long by > 2 · echo_tolerance
+    assert offer(true - 0.02).retracted == 1
+    too_long, dropped = run.mapper.count - 3, run.mapper.count - 2
+    assert run._unmap and run.mapper.observations[too_long].first_echo is not None
+    poses = run.backend.poses()
+    assert run._rebuild_maps(poses)
+    assert run.mapper.observations[too_long].first_echo is None
+    assert run.mapper.observations[dropped].first_echo is None
+    assert run.mapper.observations[-1].first_echo == pytest.approx(true - 0.02)
+    assert too_long in run.clearance.retracted_tags and not run._unmap
+    from ugw_slam.geometry import sensor_position
+    at = sensor_position(poses[np.array(run._pose_index)], run.robot.sensor_offset)
+    np.testing.assert_allclose(run.mapper.positions, at, atol=1e-12)
+
+
+def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
+    """slam_accuracy --outliers 0.1, seed 14: two too-short outliers (0.21 m for 0.35 m, 0.155
+    m for 0.374 m), both mapped, then dropped every true echo after them, 2 of the 6 nearest
+    mapped echoes against 4, until 10 rejections in a row stopped the run at 23 % coverage.
+    After three such drops both lose their votes, and leave the maps."""
+    import sys
+    from pathlib import Path
+
+    from explorer.loop import ExplorationRun
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from slam_accuracy import OutlierPipeline
+
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 14,
+                              "explorer.max_distance": 2.5})
+    run = ExplorationRun(cfg, None, None)
+    run.pipeline = OutlierPipeline(run.pipeline, 0.1, np.random.default_rng([14, 0x0071]))
+    result = run.run(False)
+    assert result.stopped_because == "max_distance" and result.coverage[-1] > 0.8
+    assert sorted(run.clearance.unvoted_tags) == [64, 69]
+    assert all(run.mapper.observations[k].first_echo is None for k in (64, 69))
+    assert result.min_edge_distance_m > 0.1

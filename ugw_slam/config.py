@@ -244,7 +244,10 @@ class BackendConfig(_Section):
     odometry_translation_noise: float = _num(0.05, 0.0, 1.0,
                                              doc="std per metre travelled, share [-]")
     odometry_rotation_noise_deg_per_m: float = _num(2.0, 0.0, 90.0, doc="[deg/m]")
-    echo_range_sigma: float = _num(0.01, 0.0, 1.0, lo_open=True, doc="echo range std [m]")
+    echo_range_sigma: float = _num(0.003, 0.0, 1.0, lo_open=True,
+                                   doc="echo range std of the factor graph's echo factors [m]")
+    ekf_echo_range_sigma: float = _num(0.01, 0.0, 1.0, lo_open=True,
+                                       doc="echo range std of the EKF's updates [m]")
     huber_k: float = _num(1.345, 0.0, 100.0, lo_open=True,
                           doc="threshold k of the robust kernel (Huber or Cauchy) [σ]")
     robust_kernel: str = _choice("cauchy", ("huber", "cauchy"),
@@ -269,7 +272,9 @@ class BackendConfig(_Section):
                                               doc="std of the initial plate angle θ0 [deg]")
     echo_gate: float = _num(0.15, 0.0, 10.0, lo_open=True,
                             doc="largest |predicted − measured| echo accepted [m]")
-    further_echoes: bool = False
+    further_echoes: bool = True  # the second echo too (the loop passes d* and the next one)
+    further_echo_gate: float = _num(0.02, 0.0, 10.0, lo_open=True,
+                                    doc="largest |predicted − measured| of a further echo [m]")
     missed_echo_gate: float = _num(0.05, 0.0, 10.0, lo_open=True,
                                    doc="a first echo this much longer than the nearest edge's "
                                        "prediction goes to an edge predicting it this well [m]")
@@ -287,7 +292,7 @@ class BackendConfig(_Section):
     relinearize_plate_theta_deg: float = _num(0.25, 0.0, 90.0, lo_open=True,
                                               doc="iSAM2 relinearisation threshold of θ0 [deg]")
     relinearize_skip: int = _num(1, 1, 1000, doc="iSAM2 relinearisation interval [updates]")
-    rebuild_tolerance: float = _num(0.03, 0.0, 10.0, lo_open=True,
+    rebuild_tolerance: float = _num(0.01, 0.0, 10.0, lo_open=True,
                                     doc="rebuild the maps when an estimated sensor position "
                                         "moved by more than this [m]")
     odometry_bias: bool = True  # factor graph: estimate the run's odometry scale/heading bias

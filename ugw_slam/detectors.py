@@ -1,5 +1,9 @@
 """First-echo detectors: the distance d* to the nearest edge from z'(r) and z(r), or None.
 
+Each detector also lists every echo it accepts, nearest first (`echoes`): the first is d*,
+the others are farther edges (or ghosts) that the factor-graph backend may associate
+(backend.further_echoes).
+
 Two variants behind one protocol:
 
 - `ProminenceDetector` — Algorithm 3 of the thesis as written: all peaks of the envelope,
@@ -44,6 +48,11 @@ class FirstEchoDetector(Protocol):
         """
         ...
 
+    def echoes(self, correlation: FloatArray, envelope: FloatArray,
+               noise_floor: float) -> tuple[float, ...]:
+        """Every accepted echo distance [m], nearest first (d* first; () for "no echo")."""
+        ...
+
 
 def refine_peak(r_grid: FloatArray, values: FloatArray, i: int) -> float:
     """Sub-grid position of the peak at index i by a parabola through i−1, i, i+1."""
@@ -78,14 +87,19 @@ class ProminenceDetector:
 
     def detect(self, correlation: FloatArray, envelope: FloatArray,
                noise_floor: float) -> float | None:
+        found = self.echoes(correlation, envelope, noise_floor)
+        return found[0] if found else None
+
+    def echoes(self, correlation: FloatArray, envelope: FloatArray,
+               noise_floor: float) -> tuple[float, ...]:
         peaks, _ = find_peaks(envelope)
         if peaks.size == 0:
-            return None
+            return ()
         prominences = peak_prominences(envelope, peaks)[0]
         p = _percentile(prominences, self.percentile)
         # FindPeaks(z, p): the same peaks, kept where their prominence reaches p.
         kept = peaks[prominences >= p]
-        return refine_peak(self.r_grid, envelope, int(kept[0]))
+        return tuple(refine_peak(self.r_grid, envelope, int(i)) for i in kept)
 
 
 class PursuitDetector:
@@ -130,18 +144,25 @@ class PursuitDetector:
 
     def detect(self, correlation: FloatArray, envelope: FloatArray,
                noise_floor: float) -> float | None:
+        found = self.echoes(correlation, envelope, noise_floor)
+        return found[0] if found else None
+
+    def echoes(self, correlation: FloatArray, envelope: FloatArray,
+               noise_floor: float) -> tuple[float, ...]:
         index, amplitude = self.select_atoms(correlation, noise_floor)
         if index.size == 0:
-            return None
+            return ()
         order = np.argsort(index)
         index, amplitude = index[order], amplitude[order]
         # Group atoms closer than merge_distance into one echo (energy-summed amplitude).
         r = self.r_grid[index]
         group = np.concatenate([[0], np.cumsum(np.diff(r) > self.merge_distance)])
         energy = np.bincount(group, weights=amplitude**2)
-        strong = np.flatnonzero(energy >= self.relative_threshold**2 * energy.max())
-        members = np.flatnonzero(group == strong[0])
-        i = int(index[members[np.argmax(np.abs(amplitude[members]))]])
-        lo, hi = max(i - 2, 0), min(i + 3, len(envelope))
-        j = lo + int(np.argmax(envelope[lo:hi]))
-        return refine_peak(self.r_grid, envelope, j)
+        found = []
+        for g in np.flatnonzero(energy >= self.relative_threshold**2 * energy.max()):
+            members = np.flatnonzero(group == g)
+            i = int(index[members[np.argmax(np.abs(amplitude[members]))]])
+            lo, hi = max(i - 2, 0), min(i + 3, len(envelope))
+            j = lo + int(np.argmax(envelope[lo:hi]))
+            found.append(refine_peak(self.r_grid, envelope, j))
+        return tuple(found)

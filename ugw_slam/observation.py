@@ -12,13 +12,16 @@ from numpy.typing import NDArray
 class EchoObservation:
     """Correlation z'(r) (eq. 3.1), envelope z(r) (eq. 3.2) and first echo d* on an r grid.
 
-    `first_echo` is the distance [m] to the nearest edge, or None for an explicit "no echo".
+    `first_echo` is the distance [m] to the nearest edge, or None for an explicit "no echo";
+    `further_echoes` the detector's other echoes, nearest first (farther edges or ghosts:
+    only the pose backend uses them, with backend.further_echoes).
     """
 
     r_grid: NDArray[np.float64]
     correlation: NDArray[np.float64]
     envelope: NDArray[np.float64]
     first_echo: float | None
+    further_echoes: tuple[float, ...] = ()
 
     @property
     def r_step(self) -> float:

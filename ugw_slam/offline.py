@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ugw_slam.backends import BACKENDS, make_backend
-from ugw_slam.backends.base import PlateStability
+from ugw_slam.backends.base import PlateStability, heard_echoes
 from ugw_slam.backends.echo_model import between, compose
 from ugw_slam.backends.trajectory import max_corner_error
 from ugw_slam.config import Config, MaterialConfig
@@ -280,7 +280,7 @@ def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: Sensi
     stability = PlateStability.from_config(cfg.backend)
     for k, (i, obs) in enumerate(zip(rows, observations, strict=True)):
         ext = ds.pose[i] if tracker_priors or k == 0 else None
-        backend.add(increments[k], obs.first_echo, ext)
+        backend.add(increments[k], heard_echoes(obs, cfg.backend.further_echoes), ext)
         if backend.plate() is None:
             xy = sensor_position(backend.current_pose(), offset)
             if mapper.spec.contains(xy[None, :])[0]:

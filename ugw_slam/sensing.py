@@ -131,10 +131,13 @@ class SensingPipeline:
         return [self._observation(c, e) for c, e in zip(corr, env, strict=True)]
 
     def _observation(self, corr: FloatArray, env: FloatArray) -> EchoObservation:
-        """The first echo d* (None below the no-echo floor) with its z'(r) and z(r)."""
+        """The first echo d* (None below the no-echo floor) and the further echoes with z'(r)
+        and z(r)."""
         floor = self.noise_floor
-        first = None if env.max() < floor else self.detector.detect(corr, env, floor)
-        return EchoObservation(self.r_grid, corr, env, first)
+        found = () if env.max() < floor else self.detector.echoes(corr, env, floor)
+        if not found:
+            return EchoObservation(self.r_grid, corr, env, None)
+        return EchoObservation(self.r_grid, corr, env, found[0], tuple(found[1:]))
 
 
 def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDetector:

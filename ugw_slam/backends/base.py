@@ -25,6 +25,7 @@ from ugw_slam.backends.trajectory import max_corner_error
 from ugw_slam.config import BackendConfig
 from ugw_slam.errors import GeometryError
 from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
 
@@ -89,6 +90,17 @@ def odometry_sigmas(increment: FloatArray, cfg: BackendConfig) -> FloatArray:
                   + cfg.odometry_turn_noise * abs(increment[2]),
                   math.radians(cfg.odometry_min_yaw_sigma_deg))
     return np.array([sigma_t, sigma_t, sigma_r])
+
+
+def heard_echoes(obs: EchoObservation | None, further: bool) -> list[float] | None:
+    """What a backend hears of one measurement: the first echo (None without one) and, with
+    `further` (backend.further_echoes), the next one (the second edge within 3 mm in 88 % of
+    simulated records; the later ones are mostly second-order ghosts)."""
+    if obs is None or obs.first_echo is None:
+        return None
+    if further and obs.further_echoes:
+        return [obs.first_echo, obs.further_echoes[0]]
+    return [obs.first_echo]
 
 
 def sensor_positions(backend: PoseBackend, offset: ArrayLike) -> FloatArray:

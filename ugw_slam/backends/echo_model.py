@@ -118,10 +118,13 @@ def as_echoes(echo_m: float | ArrayLike | None) -> FloatArray:
 
 def associate(sensor_xy: ArrayLike, params: ArrayLike, echoes: FloatArray,
               gates: float | ArrayLike, further: bool,
-              missed_gate: float | None = None) -> list[tuple[int, float]]:
+              missed_gate: float | None = None,
+              further_gate: float | None = None) -> list[tuple[int, float]]:
     """Data association: the first echo to the nearest edge under the estimate, further
     echoes to the edge whose predicted distance is closest; a pair (k, d) is kept only if
-    |h_k − d| ≤ gates[k] (one gate per edge, or one for all). With `missed_gate`, a first
+    |h_k − d| ≤ gates[k] (one gate per edge, or one for all), for a further echo also
+    ≤ `further_gate` (a second-order ghost lies farther than the second edge, but within a
+    wide gate of some edge). With `missed_gate`, a first
     echo longer than the nearest edge's prediction by more than that goes to the edge that
     predicts it best, if that one is within missed_gate: the detector missed the nearest
     echo (e.g. two edges equally far), so the echo must not drag a weakly known nearest edge
@@ -139,9 +142,10 @@ def associate(sensor_xy: ArrayLike, params: ArrayLike, echoes: FloatArray,
     if abs(h[k] - echoes[0]) <= g[k]:
         pairs.append((k, float(echoes[0])))
     if further:
+        cap = np.inf if further_gate is None else further_gate
         for d in echoes[1:]:
             k = int(np.argmin(np.abs(h - d)))
-            if abs(h[k] - d) <= g[k] and all(k != e for e, _ in pairs):
+            if abs(h[k] - d) <= min(g[k], cap) and all(k != e for e, _ in pairs):
                 pairs.append((k, float(d)))
     return pairs
 

@@ -91,7 +91,7 @@ class EKFBackend:
                                        math.radians(config.initial_yaw_sigma_deg)]) ** 2
         self._external_r = np.diag([config.external_pose_sigma, config.external_pose_sigma,
                                     math.radians(config.external_yaw_sigma_deg)]) ** 2
-        self._echo_r = np.array([[config.echo_range_sigma ** 2]])
+        self._echo_r = np.array([[config.ekf_echo_range_sigma ** 2]])
         self._has_plate = False
         self._pending: list[tuple[FloatArray, float]] = []  # (sensor xy, first echo)
         self._poses: list[FloatArray] = []
@@ -140,7 +140,7 @@ class EKFBackend:
         cfg = self.config
         gates = cfg.echo_gate + cfg.gate_sigmas * np.sqrt(np.diag(ekf.P)[4:])
         pairs = associate(sensor_position(ekf.x[:3], self.offset), ekf.x[3:], echoes, gates,
-                          cfg.further_echoes)
+                          cfg.further_echoes, further_gate=cfg.further_echo_gate)
         used = 0
         for edge, d in pairs:
             h = _echo_jacobian(ekf.x, self.offset, edge)

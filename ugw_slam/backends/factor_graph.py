@@ -27,17 +27,24 @@ Factors:
 - echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust noise
   (backend.robust_kernel: Cauchy by default, whose influence falls off for large residuals,
   so outliers inside the gate barely move the estimate; Huber's stays constant). The echo
-  std backend.echo_range_sigma (1 cm) is ~30× the pursuit detector's first-echo error
-  (~0.3 mm, README): with it the odometry scale bias, which only the echoes observe, can come
-  out 2 % off (slam_accuracy seed 11: −5.5 % for a true −3.3 %; ATE 2.3 cm, corners 3.3 cm),
-  while 3 mm gives 0.9 and 1.4 cm there (tests/test_slam_explore.py) but, with the Cauchy
-  scale huber_k·σ shrinking to 4 mm, slightly worse means with 10 % outlier echoes and a
-  less safe EKF (which shares the std); see the issue 6 notes before changing the default.
+  std backend.echo_range_sigma is 3 mm, ~10× the pursuit detector's first-echo error (~0.3
+  mm, README) to cover the crosstalk-shaped echoes near corners: weighted as 1 cm, the
+  odometry scale bias, which only the echoes observe, came out 2 % off (slam_accuracy seed
+  11: −5.5 % for a true −3.3 %; ATE 2.3 cm, corners 3.3 cm; 0.9 and 1.4 cm with 3 mm). The
+  EKF has its own, larger std (backend.ekf_echo_range_sigma, 1 cm): with 3 mm one EKF run
+  left the plate.
   Association: the first echo to the nearest edge under the current estimate — unless it is
   longer than that prediction by more than missed_echo_gate and another edge predicts it
   within missed_echo_gate (the nearest echo was missed, e.g. two equally far edges
   cancelling: such an echo dragged a weakly known edge 20 cm out) — further echoes
-  (optional) to the edge with the closest prediction; gated per edge by
+  (backend.further_echoes, on by default; the loop passes the second echo, the second edge
+  within 3 mm in 88 % of simulated records) to the edge with the closest prediction, within
+  further_echo_gate (2 cm: second-order ghosts lie farther than the second edge but often
+  within a wide gate of some edge). The second echo pins the second coordinate of each pose
+  in the plate frame; the plate's world heading θ0 stays observed only through the odometry
+  from the anchored start (marginal σ(θ0) 0.40°, 0.44° with the first echo alone, seed 16),
+  but twice the echoes outweigh the outliers that pass the gate: over 20 explorations with
+  10 % outliers the worst corner error fell from 3.6 to 1.9 cm. All echoes are gated per edge by
   |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal (cheap: the
   landmark is in the root clique). Echoes that arrive before the landmark exists are kept and
   attached at initialisation; edges fewer than `seen_edge_echoes` of them support get the weak
@@ -223,8 +230,9 @@ class FactorGraphBackend:
 
     def _add_echo_factors(self, graph: gtsam.NonlinearFactorGraph, i: int, pose: FloatArray,
                           m: FloatArray, echoes: FloatArray, gates: FloatArray) -> None:
+        cfg = self.config
         pairs = associate(sensor_position(pose, self.offset), m, echoes, gates,
-                          self.config.further_echoes, self.config.missed_echo_gate)
+                          cfg.further_echoes, cfg.missed_echo_gate, cfg.further_echo_gate)
         for edge, d in pairs:
             graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
                                         self._echo_noise))

@@ -36,6 +36,14 @@ PROBATION = 5
 #: (1 cm tracker noise, seed 71)
 NEIGHBOURS = 6
 QUORUM = 2
+#: mapped echoes that, as a minority of the neighbours asked (fewer than half, and at least
+#: QUORUM of the others let the echo pass), drop MINORITY_VETOES new echoes in a row lose their
+#: votes: they are the too-short ones. A too-short outlier 10 cm under the truth, 2 cm after
+#: a true echo, passed the lower-bound test and then dropped every true echo while the
+#: sensor moved away from the edge, until the run stopped inconsistent at 13 % coverage (10 %
+#: outlier echoes, slam_accuracy seed 3); two such outliers 5 measurements apart vetoed
+#: together (seed 14 with further echoes, 23 %)
+MINORITY_VETOES = 3
 
 
 class Verdict(NamedTuple):
@@ -74,25 +82,32 @@ class ClearanceGrid:
         theta = np.arange(n_theta) * (2.0 * np.pi / n_theta)
         self.normals = np.column_stack([np.cos(theta), np.sin(theta)])
         self.support = np.full(n_theta, -np.inf)
-        # echo disks (s_k, d*_k clipped, d*_k as heard, 1 if mapped else 0) in a buffer that
-        # doubles when full; the first `_n` rows are in use. The mapped ones vote in the gate
-        # (a retracted disk is gone, so its echo no longer votes)
-        self._disks = np.empty((64, 5))
+        # echo disks (s_k, d*_k clipped, d*_k as heard, 1 if it votes else 0, caller's tag,
+        # serial number) in a buffer that doubles when full; the first `_n` rows are in use.
+        # The mapped ones vote in the gate (a retracted disk is gone, so its echo no longer
+        # votes; a veto by a minority, see MINORITY_VETOES, takes the vote and leaves the disk)
+        self._disks = np.empty((64, 7))
+        self._serial = 0
+        #: the tags (`update`) of every disk retracted so far, in order
+        self.retracted_tags: list[int] = []
+        #: the tags of the mapped echoes whose vote a veto by a minority took (`unvote`), in order
+        self.unvoted_tags: list[int] = []
+        self._vetoes: dict[float, int] = {}   # serial of a minority vetoer → drops in a row
         # the probation disks a too-short echo showed too long, for the next to confirm
         self._contested: BoolArray | None = None
         self._n = 0
 
-    def _nearest(self, point: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """d*_k as heard and |x − s_k| for the NEIGHBOURS mapped echoes (disks in K) nearest
-        to x."""
+    def _nearest(self, point: ArrayLike) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+        """Rows, d*_k as heard and |x − s_k| of the NEIGHBOURS mapped echoes (voting disks
+        in K) nearest to x."""
         p = as_points(point, "point")[0]
         disks = self._disks[:self._n]
-        voters = disks[disks[:, 4] == 1.0]
-        d = np.hypot(voters[:, 0] - p[0], voters[:, 1] - p[1])
+        rows = np.flatnonzero(disks[:, 4] == 1.0)
+        d = np.hypot(disks[rows, 0] - p[0], disks[rows, 1] - p[1])
         if len(d) > NEIGHBOURS:
             near = np.argpartition(d, NEIGHBOURS - 1)[:NEIGHBOURS]
-            voters, d = voters[near], d[near]
-        return voters[:, 3], d
+            rows, d = rows[near], d[near]
+        return rows, disks[rows, 3], d
 
     def upper_bound(self, point: ArrayLike) -> float:
         """The least d*_k + |x − s_k| over the NEIGHBOURS mapped echoes nearest to x; +inf
@@ -101,7 +116,7 @@ class ClearanceGrid:
         echoes out and let the next miss in, 0.8 cm off the plate; with the disputed
         too-long ones, four of them after a missed corner echo let the next three be mapped
         (seed 55)."""
-        echo, d = self._nearest(point)
+        _, echo, d = self._nearest(point)
         return float((echo + d).min()) if len(echo) else float("inf")
 
     def lower_bound(self, point: ArrayLike, quorum: int = 1) -> float:
@@ -110,27 +125,59 @@ class ClearanceGrid:
         −inf with fewer. Only mapped echoes vote: a run of too-long echoes, a farther edge
         heard for a missed nearest one, would otherwise out-vote the true one after it, and
         a single voter, a too-long first echo, all the true ones."""
-        echo, d = self._nearest(point)
+        _, echo, d = self._nearest(point)
         if len(echo) < quorum:
             return float("-inf")
         return float(-np.partition(-(echo - d), quorum - 1)[quorum - 1])
 
-    def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float) -> Verdict:
+    def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float,
+              tag: int = -1) -> Verdict:
         """The echo gate, then the update. A first echo more than `gate` above the bound of
         one of the nearest mapped echoes is dropped; one more than `gate` below the lower
         bound QUORUM of them agree on is disputed: folded in (`update` with `short`: it
         only contests the disks it shows too long, and it does not vote), not mapped; any
-        other is folded in and mapped."""
+        other is folded in and mapped (`tag` as in `update`). Mapped echoes that as a minority
+        drop MINORITY_VETOES echoes in a row lose their votes (`unvote`)."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return Verdict(first_echo, False, 0)
-        if first_echo > self.upper_bound(sensor_xy) + gate:
+        rows, echo, d = self._nearest(sensor_xy)
+        over = first_echo > echo + d + gate
+        if over.any():
+            self._note_veto(rows[over], len(rows))
             return Verdict(None, True, 0)
+        self._vetoes = {}
         short = first_echo < self.lower_bound(sensor_xy, QUORUM) - gate
-        retracted = self.update(sensor_xy, first_echo, short=short)
+        retracted = self.update(sensor_xy, first_echo, short=short, tag=tag)
         return Verdict(None if short else first_echo, False, retracted)
 
+    def _note_veto(self, vetoers: NDArray[np.intp], asked: int) -> None:
+        """Count a drop by a minority of the neighbours asked (fewer than half, with at least
+        QUORUM others letting the echo pass) for each of them; a vetoer's MINORITY_VETOES-th drop
+        in a row takes its vote. A drop by a majority ends every count."""
+        v = len(vetoers)
+        if 2 * v >= asked or asked - v < QUORUM:
+            self._vetoes = {}
+            return
+        serials = self._disks[vetoers, 6]
+        self._vetoes = {float(s): self._vetoes.get(float(s), 0) + 1 for s in serials}
+        for row, serial in zip(vetoers, serials, strict=True):
+            if self._vetoes[float(serial)] >= MINORITY_VETOES:
+                self.unvote(int(self._disks[row, 5]), row=int(row))
+
+    def unvote(self, tag: int, row: int | None = None) -> None:
+        """Take the vote of the mapped echo tagged `tag` (or of disk `row`); its disk stays in
+        K (a too-short echo's disk is the safe side). Listed in `unvoted_tags`."""
+        if row is None:
+            hits = np.flatnonzero(self._disks[:self._n, 5] == tag)
+            if hits.size == 0:
+                return
+            row = int(hits[0])
+        self._disks[row, 4] = 0.0
+        self.unvoted_tags.append(int(self._disks[row, 5]))
+        self._vetoes.pop(float(self._disks[row, 6]), None)
+
     def update(self, sensor_xy: ArrayLike, first_echo: float | None,
-               short: bool = False) -> int:
+               short: bool = False, tag: int = -1) -> int:
         """Fold in one measurement; a missing echo (None) says nothing and is skipped.
 
         The newest `probation` disks stay on probation: a new echo that shows the echo of
@@ -148,7 +195,8 @@ class ClearanceGrid:
         cm from the start took back all three start disks and stopped the run; not
         retracting at all, three too-long echoes mapped after a missed corner echo made
         every true one after them "too short", and the robot left the plate, seed 55).
-        Returns the number of disks retracted."""
+        `tag` (the caller's index of the measurement) is listed in `retracted_tags` when the
+        disk is retracted. Returns the number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return 0
         s = as_points(sensor_xy, "sensor_xy")[0]
@@ -165,6 +213,7 @@ class ClearanceGrid:
             drop = wrong
         retracted = int(np.count_nonzero(drop))
         if retracted:
+            self.retracted_tags.extend(int(t) for t in disks[drop, 5])
             self._disks[:self._n - retracted] = disks[~drop]
             self._n -= retracted
             kept = self._disks[:self._n]
@@ -179,8 +228,10 @@ class ClearanceGrid:
         heard, first_echo = first_echo, min(float(first_echo), self.upper_bound(s))
         if self._n == len(self._disks):
             self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
-        self._disks[self._n] = (s[0], s[1], first_echo, heard, 0.0 if short else 1.0)
+        self._disks[self._n] = (s[0], s[1], first_echo, heard, 0.0 if short else 1.0, tag,
+                                self._serial)
         self._n += 1
+        self._serial += 1
         np.maximum(self.support, self.normals @ s + (first_echo - self.tolerance),
                    out=self.support)
         return retracted
