@@ -101,7 +101,8 @@ def test_the_second_echo_is_the_second_nearest_edge() -> None:
         assert obs.further_echoes[0] == pytest.approx(0.45, abs=0.003)
         assert list(obs.further_echoes) == sorted(obs.further_echoes)
         found = pipe.detector.echoes(obs.correlation, obs.envelope, pipe.noise_floor)
-        assert found == (obs.first_echo, *obs.further_echoes)
+        assert found[:2] == (obs.first_echo, *obs.further_echoes)
+        assert len(found) > 2 and list(found) == sorted(found)
 
 
 @pytest.mark.parametrize("fs", [1.25e6, 500e3])

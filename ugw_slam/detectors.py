@@ -1,8 +1,8 @@
 """First-echo detectors: the distance d* to the nearest edge from z'(r) and z(r), or None.
 
-Each detector also lists every echo it accepts, nearest first (`echoes`): the first is d*,
-the others are farther edges (or ghosts) that the factor-graph backend may associate
-(backend.further_echoes).
+Each detector also lists the echoes it accepts, nearest first (`echoes`, the `count`
+nearest): the first is d*, the others are farther edges (or ghosts) that the factor-graph
+backend may associate (backend.further_echoes).
 
 Two variants behind one protocol:
 
@@ -48,9 +48,10 @@ class FirstEchoDetector(Protocol):
         """
         ...
 
-    def echoes(self, correlation: FloatArray, envelope: FloatArray,
-               noise_floor: float) -> tuple[float, ...]:
-        """Every accepted echo distance [m], nearest first (d* first; () for "no echo")."""
+    def echoes(self, correlation: FloatArray, envelope: FloatArray, noise_floor: float,
+               count: int | None = None) -> tuple[float, ...]:
+        """The `count` nearest accepted echo distances [m] (all with None), nearest first (d*
+        first; () for "no echo")."""
         ...
 
 
@@ -87,11 +88,11 @@ class ProminenceDetector:
 
     def detect(self, correlation: FloatArray, envelope: FloatArray,
                noise_floor: float) -> float | None:
-        found = self.echoes(correlation, envelope, noise_floor)
+        found = self.echoes(correlation, envelope, noise_floor, count=1)
         return found[0] if found else None
 
-    def echoes(self, correlation: FloatArray, envelope: FloatArray,
-               noise_floor: float) -> tuple[float, ...]:
+    def echoes(self, correlation: FloatArray, envelope: FloatArray, noise_floor: float,
+               count: int | None = None) -> tuple[float, ...]:
         peaks, _ = find_peaks(envelope)
         if peaks.size == 0:
             return ()
@@ -99,7 +100,7 @@ class ProminenceDetector:
         p = _percentile(prominences, self.percentile)
         # FindPeaks(z, p): the same peaks, kept where their prominence reaches p.
         kept = peaks[prominences >= p]
-        return tuple(refine_peak(self.r_grid, envelope, int(i)) for i in kept)
+        return tuple(refine_peak(self.r_grid, envelope, int(i)) for i in kept[:count])
 
 
 class PursuitDetector:
@@ -144,11 +145,11 @@ class PursuitDetector:
 
     def detect(self, correlation: FloatArray, envelope: FloatArray,
                noise_floor: float) -> float | None:
-        found = self.echoes(correlation, envelope, noise_floor)
+        found = self.echoes(correlation, envelope, noise_floor, count=1)
         return found[0] if found else None
 
-    def echoes(self, correlation: FloatArray, envelope: FloatArray,
-               noise_floor: float) -> tuple[float, ...]:
+    def echoes(self, correlation: FloatArray, envelope: FloatArray, noise_floor: float,
+               count: int | None = None) -> tuple[float, ...]:
         index, amplitude = self.select_atoms(correlation, noise_floor)
         if index.size == 0:
             return ()
@@ -159,7 +160,7 @@ class PursuitDetector:
         group = np.concatenate([[0], np.cumsum(np.diff(r) > self.merge_distance)])
         energy = np.bincount(group, weights=amplitude**2)
         found = []
-        for g in np.flatnonzero(energy >= self.relative_threshold**2 * energy.max()):
+        for g in np.flatnonzero(energy >= self.relative_threshold**2 * energy.max())[:count]:
             members = np.flatnonzero(group == g)
             i = int(index[members[np.argmax(np.abs(amplitude[members]))]])
             lo, hi = max(i - 2, 0), min(i + 3, len(envelope))

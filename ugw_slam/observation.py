@@ -13,8 +13,9 @@ class EchoObservation:
     """Correlation z'(r) (eq. 3.1), envelope z(r) (eq. 3.2) and first echo d* on an r grid.
 
     `first_echo` is the distance [m] to the nearest edge, or None for an explicit "no echo";
-    `further_echoes` the detector's other echoes, nearest first (farther edges or ghosts:
-    only the pose backend uses them, with backend.further_echoes).
+    `further_echoes` the detector's next echoes, nearest first (farther edges or ghosts:
+    only the pose backend uses them, with backend.further_echoes; the sensing pipeline keeps
+    one, `sensing.ECHOES_KEPT`).
     """
 
     r_grid: NDArray[np.float64]

@@ -49,6 +49,12 @@ def r_grid_from_config(cfg: Config) -> FloatArray:
     return step * np.arange(1, n + 1)
 
 
+#: echoes an observation keeps: d* and the next one, the most a backend hears
+#: (backends.base.heard_echoes); refining every accepted echo took the pursuit detector
+#: 0.34 instead of 0.19 ms per record (prominence 0.16 instead of 0.09 ms)
+ECHOES_KEPT = 2
+
+
 @dataclass(eq=False)
 class SensingPipeline:
     """Signal processing of one measurement; build it with `from_config` (cached)."""
@@ -134,7 +140,8 @@ class SensingPipeline:
         """The first echo d* (None below the no-echo floor) and the further echoes with z'(r)
         and z(r)."""
         floor = self.noise_floor
-        found = () if env.max() < floor else self.detector.echoes(corr, env, floor)
+        found = () if env.max() < floor else self.detector.echoes(corr, env, floor,
+                                                                  ECHOES_KEPT)
         if not found:
             return EchoObservation(self.r_grid, corr, env, None)
         return EchoObservation(self.r_grid, corr, env, found[0], tuple(found[1:]))
