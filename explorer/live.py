@@ -1,6 +1,6 @@
-"""The live loop: the exploration loop of explorer/loop.py on the hardware adapters (issue 7).
+"""The live loop: the exploration loop of explorer/engine/loop.py on the hardware adapters.
 
-`LiveRun` is an `ExplorationRun` whose seams go to the adapters of ugw_slam.adapters; every
+`LiveRun` is an `ExplorationRun` whose seams go to the adapters of ugw_slam.io.adapters; every
 decision (mapper, clearance bound, echo gate, replanning, set-aside points, strategy, safe
 paths, stopping) is the simulated loop's own (thesis sec. 3.1.5-3.1.7, Algorithm 2):
 
@@ -21,7 +21,7 @@ paths, stopping) is the simulated loop's own (thesis sec. 3.1.5-3.1.7, Algorithm
 - KeyboardInterrupt (Ctrl-C; the command line maps SIGTERM to it) stops the run with
   "interrupted". Whatever ends the run, the robot is stopped and the dataset closed.
 
-By default every adapter is a simulated twin (ugw_slam/adapters/simulated.py) on the loop's
+By default every adapter is a simulated twin (ugw_slam/io/adapters/simulated.py) on the loop's
 own simulated world (config.plate, the start of config.explorer): a unicycle robot with the
 loop robot's sensor offset (0 for the particle), a tracker with the noise and dropouts of
 config.simulation.tracker_*, and the loop's pulse-echo simulator at the robot's true sensor
@@ -44,9 +44,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from explorer.loop import ExplorationResult, ExplorationRun, LoopState
-from explorer.strategies import Strategy
-from ugw_slam.adapters.base import (
+from explorer.engine.loop import ExplorationResult, ExplorationRun, LoopState
+from explorer.planning.strategies import Strategy
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError, DatasetError, HardwareError
+from ugw_slam.core.geometry import Plate, plate_to_world, sensor_position
+from ugw_slam.io.adapters.base import (
     Acquired,
     Acquisition,
     PoseReading,
@@ -54,12 +57,9 @@ from ugw_slam.adapters.base import (
     Robot,
     RobotState,
 )
-from ugw_slam.adapters.lab import LabSettings
-from ugw_slam.config import Config
-from ugw_slam.dataset import DatasetMeta, DatasetWriter, read_dataset
-from ugw_slam.errors import ConfigError, DatasetError, HardwareError
-from ugw_slam.geometry import Plate, plate_to_world, sensor_position
-from ugw_slam.measurement import measurement_from
+from ugw_slam.io.adapters.lab import LabSettings
+from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
+from ugw_slam.io.measurement import measurement_from
 
 FloatArray = NDArray[np.float64]
 
@@ -234,7 +234,7 @@ class LiveRun(ExplorationRun):
     # -- construction -----------------------------------------------------------------
     def _simulated_adapters(self) -> LiveAdapters:
         """The twins on the loop's world, on the RNG streams of the simulated loop."""
-        from ugw_slam.adapters.simulated import (
+        from ugw_slam.io.adapters.simulated import (
             SimulatedAcquisition,
             SimulatedClock,
             SimulatedPoseSource,
@@ -264,7 +264,7 @@ class LiveRun(ExplorationRun):
                             names="simulated")
 
     def _open_dataset(self, path: Path, overwrite: bool) -> DatasetWriter:
-        from ugw_slam.excitation import tone_burst
+        from ugw_slam.physics.excitation import tone_burst
         from ugw_slam.physics.material import Material
 
         cfg = self.config
@@ -478,9 +478,9 @@ class LiveRun(ExplorationRun):
 
 def lawnmower_goals(config: Config, *, margin: float, spacing: float,
                     simulated: bool) -> FloatArray:
-    """Sensor goals of the lawn-mower path (ugw_slam.simulate_dataset) on config.plate: in
+    """Sensor goals of the lawn-mower path (ugw_slam.simulation.dataset) on config.plate: in
     the world frame of the simulated plate, or in the plate (tracker) frame in the lab."""
-    from ugw_slam.simulate_dataset import lawnmower_sensor_path
+    from ugw_slam.simulation.dataset import lawnmower_sensor_path
 
     p = config.plate
     local = lawnmower_sensor_path(p.width, p.height, margin=margin, spacing=spacing,
@@ -499,7 +499,7 @@ def plate_goals(config: Config, goals: FloatArray, *, simulated: bool) -> FloatA
 
 
 def lab_adapters(config: Config, lab: LabSettings) -> LiveAdapters | None:
-    """Adapters named by a lab TOML (`ugw_slam.adapters.lab.LabSettings`); None when all three
+    """Adapters named by a lab TOML (`ugw_slam.io.adapters.lab.LabSettings`); None when all three
     roles are simulated. Supported: all simulated, or robot = manual with pose = aruco | bag
     and acquisition = nidaq."""
     roles = (lab.acquisition, lab.pose, lab.robot)
@@ -508,12 +508,12 @@ def lab_adapters(config: Config, lab: LabSettings) -> LiveAdapters | None:
     if lab.robot != "manual" or lab.pose == "simulated" or lab.acquisition != "nidaq":
         raise ConfigError(f"lab: acquisition/pose/robot = {'/'.join(roles)} is not supported; "
                           "use simulated/simulated/simulated or nidaq/aruco|bag/manual")
-    from ugw_slam.adapters.manual import ManualRobot, ManualSettings
-    from ugw_slam.adapters.nidaq import NidaqAcquisition, NidaqSettings
+    from ugw_slam.io.adapters.manual import ManualRobot, ManualSettings
+    from ugw_slam.io.adapters.nidaq import NidaqAcquisition, NidaqSettings
 
     offset = (config.robot.sensor_offset_x, config.robot.sensor_offset_y)
     if lab.pose == "aruco":
-        from ugw_slam.adapters.aruco import (
+        from ugw_slam.io.adapters.aruco import (
             ArucoPoseSource,
             ArucoSettings,
             camera_frames,
@@ -526,7 +526,7 @@ def lab_adapters(config: Config, lab: LabSettings) -> LiveAdapters | None:
                   else camera_frames(table.get("camera", 0)))
         tracker: PoseSource = ArucoPoseSource(settings, frames)
     else:
-        from ugw_slam.adapters.bag import BagPoseSource, BagSettings
+        from ugw_slam.io.adapters.bag import BagPoseSource, BagSettings
 
         tracker = BagPoseSource(lab.settings("bag", BagSettings))
     manual = lab.settings("manual", ManualSettings)

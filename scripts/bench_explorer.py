@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
-from explorer.frontiers import extract_frontiers
-from explorer.loop import ExplorationRun
-from explorer.motion import plan_path
-from explorer.strategies import PlanningContext
-from ugw_slam.config import Config
+from explorer.engine.loop import ExplorationRun
+from explorer.planning.frontiers import extract_frontiers
+from explorer.planning.motion import plan_path
+from explorer.planning.strategies import PlanningContext
+from ugw_slam.core.config import Config
 
 
 def main(repeats: int = 50) -> None:

@@ -24,9 +24,9 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from explorer.engine.loop import run_exploration  # noqa: E402
 from explorer.live import LiveRun  # noqa: E402
-from explorer.loop import run_exploration  # noqa: E402
-from ugw_slam.config import Config  # noqa: E402
+from ugw_slam.core.config import Config  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,17 +27,17 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from ugw_slam.config import Config  # noqa: E402
-from ugw_slam.geometry import Plate, plate_to_world  # noqa: E402
+from ugw_slam.core.config import Config  # noqa: E402
+from ugw_slam.core.geometry import Plate, plate_to_world  # noqa: E402
 from ugw_slam.mapping.grid import GridSpec  # noqa: E402
 from ugw_slam.mapping.mapper import PlateMapper  # noqa: E402
-from ugw_slam.observation import EchoObservation  # noqa: E402
+from ugw_slam.sensing.observation import EchoObservation  # noqa: E402
 
 
 def observations(cfg: Config, plate: Plate, path: np.ndarray,
                  seed: int) -> list[EchoObservation]:
-    from ugw_slam.sensing import SensingPipeline
-    from ugw_slam.simulator import PulseEchoSimulator
+    from ugw_slam.sensing.pipeline import SensingPipeline
+    from ugw_slam.simulation.simulator import PulseEchoSimulator
 
     sim = PulseEchoSimulator.from_config(cfg, plate)
     pipe = SensingPipeline.from_config(cfg)

@@ -1,4 +1,4 @@
-"""Time the physical bound (explorer.oracle) on the default plate and print JSON.
+"""Time the physical bound (explorer.experiments.oracle) on the default plate and print JSON.
 
     python scripts/bench_oracle.py [--margin M]
 
@@ -10,8 +10,8 @@ import argparse
 import json
 import time
 
-from explorer.oracle import oracle_from_config
-from ugw_slam.config import Config
+from explorer.experiments.oracle import oracle_from_config
+from ugw_slam.core.config import Config
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -23,11 +23,11 @@ import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from ugw_slam.config import Config  # noqa: E402
-from ugw_slam.dataset import read_dataset  # noqa: E402
+from ugw_slam.core.config import Config  # noqa: E402
+from ugw_slam.io.dataset import read_dataset  # noqa: E402
 from ugw_slam.mapping.mapper import PlateMapper  # noqa: E402
 from ugw_slam.offline import process_dataset  # noqa: E402
-from ugw_slam.sensing import SensingPipeline  # noqa: E402
+from ugw_slam.sensing.pipeline import SensingPipeline  # noqa: E402
 
 SAMPLE = (Path(__file__).resolve().parents[1] / "datasets" / "sample_lawnmower"
           / "sample_lawnmower.h5")

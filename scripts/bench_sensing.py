@@ -25,10 +25,10 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from ugw_slam.config import Config  # noqa: E402
-from ugw_slam.echo import envelope  # noqa: E402
-from ugw_slam.sensing import DETECTORS, SensingPipeline  # noqa: E402
-from ugw_slam.simulator import PulseEchoSimulator  # noqa: E402
+from ugw_slam.core.config import Config  # noqa: E402
+from ugw_slam.sensing.echo import envelope  # noqa: E402
+from ugw_slam.sensing.pipeline import DETECTORS, SensingPipeline  # noqa: E402
+from ugw_slam.simulation.simulator import PulseEchoSimulator  # noqa: E402
 
 
 def _median_ms(fn, items: list, clock=time.perf_counter) -> float:

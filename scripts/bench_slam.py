@@ -19,11 +19,11 @@ import time
 
 import numpy as np
 
-from ugw_slam.backends.echo_model import rectangle_params, rectangle_plate, sensor_edge_distances
-from ugw_slam.backends.factor_graph import FactorGraphBackend
-from ugw_slam.backends.synthetic import loop_drive
-from ugw_slam.config import BackendConfig
-from ugw_slam.geometry import sensor_position
+from ugw_slam.core.config import BackendConfig
+from ugw_slam.core.geometry import sensor_position
+from ugw_slam.estimation.echo_model import rectangle_params, rectangle_plate, sensor_edge_distances
+from ugw_slam.estimation.factor_graph import FactorGraphBackend
+from ugw_slam.simulation.drive import loop_drive
 
 
 def main() -> None:

@@ -18,9 +18,9 @@ import tomllib
 
 import numpy as np
 
-from ugw_slam.config import Config
-from ugw_slam.sensing import DETECTORS, SensingPipeline
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.core.config import Config
+from ugw_slam.sensing.pipeline import DETECTORS, SensingPipeline
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 
 def accuracy(config: Config, positions: int, seed: int, margin: float = 0.15) -> list[dict]:

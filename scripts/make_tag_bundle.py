@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from ugw_slam.adapters.aruco import ArucoSettings, TagBundle, bundle_image
+from ugw_slam.io.adapters.aruco import ArucoSettings, TagBundle, bundle_image
 
 INCH = 0.0254
 

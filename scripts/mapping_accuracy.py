@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ugw_slam.config import Config
-from ugw_slam.geometry import Plate, parse_plate_spec, plate_to_world
+from ugw_slam.core.config import Config
+from ugw_slam.core.geometry import Plate, parse_plate_spec, plate_to_world
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import PlateMapper
 from ugw_slam.mapping.rectangle import rectangle_errors
@@ -38,8 +38,8 @@ def run_plate(spec_str: str, cfg: Config, seed: int, grid: str = "occupancy",
               step: float = 0.1, lane: float = 0.2, figure: Path | None = None) -> dict:
     """Run the lawn-mower path on one plate and return the JSON record (and, with
     `figure`, save the beamforming map and grid figure there as PNG)."""
-    from ugw_slam.sensing import SensingPipeline
-    from ugw_slam.simulator import PulseEchoSimulator
+    from ugw_slam.sensing.pipeline import SensingPipeline
+    from ugw_slam.simulation.simulator import PulseEchoSimulator
 
     w, h, angle, x0, y0 = parse_plate_spec(spec_str)
     plate = Plate.rectangle(w, h, np.deg2rad(angle), (x0, y0))

@@ -15,9 +15,9 @@ import json
 
 import numpy as np
 
-from explorer.loop import run_exploration
-from explorer.metrics import distance_to_coverage
-from ugw_slam.config import Config
+from explorer.engine.loop import run_exploration
+from explorer.experiments.metrics import distance_to_coverage
+from ugw_slam.core.config import Config
 
 
 def _value(text: str) -> object:

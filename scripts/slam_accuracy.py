@@ -2,7 +2,7 @@
 
 Every run explores the default plate (`ugw explore` defaults) with drifting wheel odometry
 (backend.odometry_translation_noise 5 % of distance, odometry_rotation_noise_deg_per_m
-2°/m; model in explorer/robot.py) and one pose backend: dead-reckoning (no SLAM), the
+2°/m; model in explorer/sim/robot.py) and one pose backend: dead-reckoning (no SLAM), the
 factor graph (gtsam iSAM2) and the EKF (filterpy). Seeds `--seed` … `--seed + runs − 1`.
 
 Per backend: {"backend", "outlier_rate", "ate_rmse_m", "max_corner_error_m", "coverage",
@@ -72,9 +72,9 @@ SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS
 
 def one_run(job: tuple[str, int, float, float, float, tuple[tuple[str, object], ...]]) -> dict:
     """One exploration; the numbers of its result.json that the summary needs."""
-    from explorer.loop import ExplorationRun
-    from ugw_slam.config import Config
-    from ugw_slam.errors import UgwError
+    from explorer.engine.loop import ExplorationRun
+    from ugw_slam.core.config import Config
+    from ugw_slam.core.errors import UgwError
 
     backend, seed, outlier_rate, outliers, max_distance, overrides = job
     cfg = Config().replace(**{"backend.kind": backend, "seed": seed,
@@ -171,8 +171,8 @@ def main() -> None:
     if any("=" not in o for o in args.set):
         ap.error(f"--set needs SECTION.KEY=VALUE, got {args.set}")
     overrides = tuple((k, _value(v)) for k, v in (o.split("=", 1) for o in args.set))
-    from ugw_slam.config import Config
-    from ugw_slam.errors import UgwError
+    from ugw_slam.core.config import Config
+    from ugw_slam.core.errors import UgwError
 
     try:  # a bad key or value is named here, not in a worker's traceback
         Config().replace(**dict(overrides))

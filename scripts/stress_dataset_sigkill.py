@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ugw_slam.dataset import read_dataset
-from ugw_slam.errors import DatasetError
+from ugw_slam.core.errors import DatasetError
+from ugw_slam.io.dataset import read_dataset
 
 RECORDER = """
 import sys
 import numpy as np
-from ugw_slam.dataset import DatasetMeta, DatasetWriter
-from ugw_slam.measurement import Measurement
+from ugw_slam.io.dataset import DatasetMeta, DatasetWriter
+from ugw_slam.io.measurement import Measurement
 meta = DatasetMeta(1.25e6, 100e3, 2, 0.006, "steel", (0.32, 0.0))
 with DatasetWriter(sys.argv[1], meta, np.ones(5), n_samples=2000) as w:
     i = 0

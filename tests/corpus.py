@@ -15,8 +15,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ugw_slam.dataset import DatasetMeta, DatasetWriter
-from ugw_slam.measurement import Measurement
+from ugw_slam.io.dataset import DatasetMeta, DatasetWriter
+from ugw_slam.io.measurement import Measurement
 
 META = DatasetMeta(sampling_rate=1.25e6, center_frequency=100e3, cycles=2,
                    plate_thickness=0.006, material="steel", sensor_offset=(0.32, 0.0),

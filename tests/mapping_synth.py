@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ugw_slam.geometry import Plate, plate_to_world
-from ugw_slam.observation import EchoObservation
+from ugw_slam.core.geometry import Plate, plate_to_world
+from ugw_slam.sensing.observation import EchoObservation
 
 R_GRID = np.arange(0.0, 2.0 + 1e-9, 0.005)
 

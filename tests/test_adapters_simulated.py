@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from ugw_slam.adapters import Acquisition, PoseQuality, PoseSource, Robot, RobotState
-from ugw_slam.adapters.manual import ManualRobot, ManualSettings, VelocityDrive
-from ugw_slam.adapters.simulated import (
+from ugw_slam.core.errors import GeometryError, SignalError
+from ugw_slam.core.geometry import sensor_position
+from ugw_slam.io.adapters import Acquisition, PoseQuality, PoseSource, Robot, RobotState
+from ugw_slam.io.adapters.manual import ManualRobot, ManualSettings, VelocityDrive
+from ugw_slam.io.adapters.simulated import (
     SimulatedAcquisition,
     SimulatedClock,
     SimulatedPoseSource,
     SimulatedRobot,
 )
-from ugw_slam.errors import GeometryError, SignalError
-from ugw_slam.geometry import sensor_position
 
 
 def _drive(robot: SimulatedRobot, goal, max_polls: int = 10_000):
@@ -110,8 +110,8 @@ def test_manual_robot_waits_for_the_tracked_sensor() -> None:
 
 def test_recording_simulated_adapters(tmp_path) -> None:
     """Acquisition + pose source → Measurement → DatasetWriter → read_dataset, with dropouts."""
-    from ugw_slam.dataset import DatasetMeta, DatasetWriter, read_dataset
-    from ugw_slam.measurement import measurement_from
+    from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
+    from ugw_slam.io.measurement import measurement_from
 
     clock = SimulatedClock(100.0)
     robot = SimulatedRobot((0.2, 0.2, 0.0), clock)

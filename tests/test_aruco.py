@@ -16,7 +16,8 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
-from ugw_slam.adapters.aruco import (  # noqa: E402
+from ugw_slam.core.errors import HardwareError  # noqa: E402
+from ugw_slam.io.adapters.aruco import (  # noqa: E402
     ArucoPoseSource,
     ArucoSettings,
     TagBundle,
@@ -26,8 +27,7 @@ from ugw_slam.adapters.aruco import (  # noqa: E402
     planar_transform,
     transform,
 )
-from ugw_slam.adapters.base import PoseQuality  # noqa: E402
-from ugw_slam.errors import HardwareError  # noqa: E402
+from ugw_slam.io.adapters.base import PoseQuality  # noqa: E402
 
 SIZE = (1920, 1080)
 SS = 3

@@ -8,12 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from ugw_slam.backends import BACKENDS, PoseBackend, make_backend
-from ugw_slam.backends.base import odometry_sigmas, sensor_positions
-from ugw_slam.backends.echo_model import associate, between, compose
-from ugw_slam.config import BackendConfig, Config
-from ugw_slam.errors import ConfigError, GeometryError
-from ugw_slam.geometry import Plate
+from ugw_slam.core.config import BackendConfig, Config
+from ugw_slam.core.errors import ConfigError, GeometryError
+from ugw_slam.core.geometry import Plate
+from ugw_slam.estimation import BACKENDS, PoseBackend, make_backend
+from ugw_slam.estimation.base import odometry_sigmas, sensor_positions
+from ugw_slam.estimation.echo_model import associate, between, compose
 
 
 def test_ground_truth_uses_external_poses_and_bridges_gaps() -> None:
@@ -49,9 +49,9 @@ def test_factory_and_protocol() -> None:
 
 def test_core_imports_without_gtsam() -> None:
     import subprocess
-    code = ("import sys; sys.modules['gtsam'] = None; import ugw_slam.backends as b; "
-            "from ugw_slam.config import Config; b.make_backend(Config(), kind='ekf'); "
-            "import ugw_slam.backends.trajectory, ugw_slam.backends.synthetic")
+    code = ("import sys; sys.modules['gtsam'] = None; import ugw_slam.estimation as b; "
+            "from ugw_slam.core.config import Config; b.make_backend(Config(), kind='ekf'); "
+            "import ugw_slam.evaluation.trajectory, ugw_slam.simulation.drive")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -98,7 +98,7 @@ def test_association_of_a_missed_nearest_echo() -> None:
 
 
 def test_plate_stability_gate() -> None:
-    from ugw_slam.backends.base import PlateStability
+    from ugw_slam.estimation.base import PlateStability
     gate = PlateStability.from_config(BackendConfig(plate_stable_tolerance=0.01,
                                                     plate_stable_count=3))
     seq = [None] + [Plate.rectangle(1.7 + d, 1.0) for d in (0.3, 0.1, 0.105, 0.11, 0.0, 0.001,

@@ -12,9 +12,9 @@ from corpus import DATASETS, META, N_ROWS, N_SAMPLES, Broken, flipped, truncated
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ugw_slam.dataset import DatasetWriter, read_dataset
-from ugw_slam.errors import DatasetError
-from ugw_slam.measurement import Measurement
+from ugw_slam.core.errors import DatasetError
+from ugw_slam.io.dataset import DatasetWriter, read_dataset
+from ugw_slam.io.measurement import Measurement
 from ugw_slam.offline import process_dataset
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,

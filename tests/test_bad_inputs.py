@@ -17,11 +17,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ugw_slam import geometry
-from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError, GeometryError, SignalError
-from ugw_slam.sensing import SensingPipeline
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.core import geometry
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError, GeometryError, SignalError
+from ugw_slam.sensing.pipeline import SensingPipeline
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -249,7 +249,7 @@ def test_nan_or_inf_anywhere_is_refused(start: int, length: int, bad: float) -> 
 @given(st.floats(0.02, 0.8), st.floats(1e-6, 1e6))
 def test_clipped_record_is_refused_at_any_scale(level: float, scale: float) -> None:
     """Clipping at ≤ 80 % of the echo peak flattens ≥ 3 samples per crest at 12.5 samples
-    per cycle; milder clipping (1-2 samples) passes, as documented in ugw_slam.sensing."""
+    per cycle; milder clipping (1-2 samples) passes, as documented in ugw_slam.sensing.pipeline."""
     t = np.arange(N) / CFG.signal.sampling_rate
     peak = np.abs(GOOD[t > CFG.sensing.crosstalk_window_end]).max()
     z = scale * np.clip(GOOD, -level * peak, level * peak)

@@ -14,7 +14,8 @@ from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from ugw_slam.adapters.bag import (  # noqa: E402
+from ugw_slam.core.errors import HardwareError  # noqa: E402
+from ugw_slam.io.adapters.bag import (  # noqa: E402
     ALVAR_MARKERS,
     POSE_STAMPED,
     TF_MESSAGE,
@@ -24,9 +25,8 @@ from ugw_slam.adapters.bag import (  # noqa: E402
     register_types,
     typestore_for,
 )
-from ugw_slam.adapters.base import PoseQuality  # noqa: E402
-from ugw_slam.adapters.frames import invert, planar_pose, planar_transform  # noqa: E402
-from ugw_slam.errors import HardwareError  # noqa: E402
+from ugw_slam.io.adapters.base import PoseQuality  # noqa: E402
+from ugw_slam.io.adapters.frames import invert, planar_pose, planar_transform  # noqa: E402
 
 N = 12
 RNG_SEED = 3

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError, SignalError
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError, SignalError
 from ugw_slam.mapping.beamforming import BeamformingMap, theta_count
 from ugw_slam.mapping.grid import GridSpec
 
@@ -111,7 +111,7 @@ def test_figures_draw_the_map_lines_and_grid() -> None:
     import matplotlib.pyplot as plt
     from mapping_synth import lawnmower_world, synthetic_observation
 
-    from ugw_slam.geometry import Plate
+    from ugw_slam.core.geometry import Plate
     from ugw_slam.mapping.mapper import PlateMapper
     from ugw_slam.plotting.mapping import plot_beamforming_map, plot_grid, plot_radius_grid
 

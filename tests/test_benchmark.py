@@ -13,9 +13,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import explorer.benchmark as bm
+import explorer.experiments.benchmark as bm
 from explorer.cli.main import main
-from ugw_slam.config import Config
+from ugw_slam.core.config import Config
 
 RATES = {"proposed": 0.5, "closest": 0.25, "random": 0.2, "prior": 1.0}  # coverage per metre
 
@@ -150,9 +150,9 @@ def test_bad_arguments():
 
 
 def test_cli_writes_the_table_with_the_oracle_row(tmp_path, monkeypatch, capsys):
-    import explorer.loop
+    import explorer.engine.loop
 
-    monkeypatch.setattr(explorer.loop, "run_exploration", fake_run)
+    monkeypatch.setattr(explorer.engine.loop, "run_exploration", fake_run)
     code = main(["benchmark", "--runs", "2", "--strategies", "proposed,prior", "--workers",
                  "1", "--no-progress", "--out", str(tmp_path)])
     assert code == 0

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from explorer.loop import ExplorationRun
-from ugw_slam.config import Config
+from explorer.engine.loop import ExplorationRun
+from ugw_slam.core.config import Config
 from ugw_slam.mapping.clearance import ClearanceGrid, gate_echoes, start_order
 from ugw_slam.mapping.grid import GridSpec
 
@@ -182,7 +182,7 @@ def test_gate_echoes_checks_lengths() -> None:
 
 def test_dataclass_replace_keeps_the_rest() -> None:
     """Offline gating replaces only first_echo (the correlation stays for the beamforming)."""
-    from ugw_slam.observation import EchoObservation
+    from ugw_slam.sensing.observation import EchoObservation
 
     obs = EchoObservation(np.arange(3.0), np.ones(3), np.ones(3), 0.2)
     gated = dataclasses.replace(obs, first_echo=None)

@@ -2,8 +2,8 @@
 
 import pytest
 
-from ugw_slam.config import Config, MappingConfig
-from ugw_slam.errors import ConfigError
+from ugw_slam.core.config import Config, MappingConfig
+from ugw_slam.core.errors import ConfigError
 
 
 def test_defaults_are_table_3_1_simulation_column():

@@ -13,9 +13,9 @@ import h5py
 import numpy as np
 import pytest
 
-from ugw_slam.dataset import DatasetMeta, DatasetWriter, read_dataset
-from ugw_slam.errors import DatasetError
-from ugw_slam.measurement import Measurement
+from ugw_slam.core.errors import DatasetError
+from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
+from ugw_slam.io.measurement import Measurement
 
 META = DatasetMeta(sampling_rate=1.25e6, center_frequency=100e3, cycles=2,
                    plate_thickness=0.006, material="steel", sensor_offset=(0.32, 0.0),
@@ -194,8 +194,8 @@ def test_reader_rejects_missing_truncated_and_foreign_files(tmp_path: Path) -> N
 RECORDER = textwrap.dedent("""
     import sys
     import numpy as np
-    from ugw_slam.dataset import DatasetMeta, DatasetWriter
-    from ugw_slam.measurement import Measurement
+    from ugw_slam.io.dataset import DatasetMeta, DatasetWriter
+    from ugw_slam.io.measurement import Measurement
     meta = DatasetMeta(1.25e6, 100e3, 2, 0.006, "steel", (0.32, 0.0))
     with DatasetWriter(sys.argv[1], meta, np.ones(5), n_samples=2000) as w:
         i = 0

@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.signal import find_peaks, peak_prominences
 
-from ugw_slam.config import Config
-from ugw_slam.detectors import ProminenceDetector, PursuitDetector, _percentile
-from ugw_slam.echo import Correlator
-from ugw_slam.errors import ConfigError
-from ugw_slam.sensing import SensingPipeline
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
+from ugw_slam.sensing.detectors import ProminenceDetector, PursuitDetector, _percentile
+from ugw_slam.sensing.echo import Correlator
+from ugw_slam.sensing.pipeline import SensingPipeline
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 from echo_accuracy import accuracy  # noqa: E402

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from ugw_slam.backends.dead_reckoning import DeadReckoningBackend
-from ugw_slam.backends.echo_model import compose, rectangle_params, rectangle_plate
-from ugw_slam.backends.ekf import EKFBackend, pose_residual
-from ugw_slam.backends.synthetic import loop_drive, replay
-from ugw_slam.backends.trajectory import slam_errors
-from ugw_slam.config import BackendConfig
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate
+from ugw_slam.core.config import BackendConfig
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
+from ugw_slam.estimation.dead_reckoning import DeadReckoningBackend
+from ugw_slam.estimation.echo_model import compose, rectangle_params, rectangle_plate
+from ugw_slam.estimation.ekf import EKFBackend, pose_residual
+from ugw_slam.evaluation.trajectory import slam_errors
+from ugw_slam.simulation.drive import loop_drive, replay
 
 OFFSET = (0.32, 0.0)
 CFG = BackendConfig(ekf_echo_range_sigma=0.004)

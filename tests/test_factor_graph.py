@@ -15,14 +15,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ugw_slam.backends.dead_reckoning import DeadReckoningBackend
-from ugw_slam.backends.echo_model import rectangle_params, rectangle_plate
-from ugw_slam.backends.factor_graph import FactorGraphBackend
-from ugw_slam.backends.synthetic import SyntheticDrive, loop_drive, replay
-from ugw_slam.backends.trajectory import slam_errors
-from ugw_slam.config import BackendConfig
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.core.config import BackendConfig
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.estimation.dead_reckoning import DeadReckoningBackend
+from ugw_slam.estimation.echo_model import rectangle_params, rectangle_plate
+from ugw_slam.estimation.factor_graph import FactorGraphBackend
+from ugw_slam.evaluation.trajectory import slam_errors
+from ugw_slam.simulation.drive import SyntheticDrive, loop_drive, replay
 
 OFFSET = (0.32, 0.0)
 CFG = BackendConfig(echo_range_sigma=0.004)
@@ -185,7 +185,7 @@ def test_unexplored_edges_of_the_initial_rectangle_are_corrected(perturb: tuple)
     (an echo that much longer than its prediction is given to another edge that explains it,
     echo_model.associate) and the Cauchy kernel hardly pulls an edge 30 cm in: corner
     errors 28 and 33 cm on this drive; in the explorer the re-seeding from the beamforming
-    rectangle (explorer/loop.py `_needs_reseed`) handles such a wrong seed."""
+    rectangle (explorer/engine/loop.py `_needs_reseed`) handles such a wrong seed."""
     cfg = dataclasses.replace(CFG, robust_kernel="huber", missed_echo_gate=10.0,
                               odometry_bias=False)
     plate, drive = loop_drive(cfg, np.random.default_rng(0), outlier_rate=0.1)

@@ -14,7 +14,9 @@ from gtsam.utils.numerical_derivative import (
     numericalDerivative33,
 )
 
-from ugw_slam.backends.echo_model import (
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate, line_distance, sensor_position
+from ugw_slam.estimation.echo_model import (
     between,
     compose,
     echo_range,
@@ -22,10 +24,8 @@ from ugw_slam.backends.echo_model import (
     rectangle_plate,
     sensor_edge_distances,
 )
-from ugw_slam.backends.factors import biased_odometry_factor, checked, echo_range_factor
-from ugw_slam.backends.odometry_model import biased_odometry_error, correct_increment
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate, line_distance, sensor_position
+from ugw_slam.estimation.factors import biased_odometry_factor, checked, echo_range_factor
+from ugw_slam.estimation.odometry_model import biased_odometry_error, correct_increment
 
 X, L = gtsam.symbol("x", 7), gtsam.symbol("l", 0)
 UNIT = gtsam.noiseModel.Isotropic.Sigma(1, 1.0)

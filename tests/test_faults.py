@@ -1,10 +1,17 @@
-"""Fault injectors (explorer/faults.py) and the loop's safety behaviour under faults
-(explorer/safeguard.py): rates over seeded draws, what each fault does, how a run ends."""
+"""Fault injectors (explorer/sim/faults.py) and the loop's safety behaviour under faults
+(explorer/engine/safeguard.py): rates over seeded draws, what each fault does, how a run ends."""
 
 import numpy as np
 import pytest
 
-from explorer.faults import (
+from explorer.engine.loop import STOP_ACQUISITION, STOP_MAX_DISTANCE, ExplorationRun
+from explorer.engine.safeguard import (
+    STOP_INCONSISTENT,
+    STOP_SIGNAL_LOST,
+    STOP_TRACKER_LOST,
+    Safeguard,
+)
+from explorer.sim.faults import (
     JUMP_RANGE,
     LONG_EXCESS,
     SCENARIOS,
@@ -16,16 +23,9 @@ from explorer.faults import (
     fault_rng,
     inject,
 )
-from explorer.loop import STOP_ACQUISITION, STOP_MAX_DISTANCE, ExplorationRun
-from explorer.safeguard import (
-    STOP_INCONSISTENT,
-    STOP_SIGNAL_LOST,
-    STOP_TRACKER_LOST,
-    Safeguard,
-)
-from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError, HardwareError
-from ugw_slam.observation import EchoObservation
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError, HardwareError
+from ugw_slam.sensing.observation import EchoObservation
 
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
          "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
@@ -242,7 +242,7 @@ def test_lost_records_in_slam_mode_map_each_measurement_at_its_own_pose():
     # a refused record gives the backend a pose (odometry, no echo) but the maps nothing;
     # a rebuild must still put each stored measurement at its own smoothed pose (before,
     # it zipped all poses with the fewer observations and raised)
-    from ugw_slam.geometry import sensor_position
+    from ugw_slam.core.geometry import sensor_position
     from ugw_slam.mapping.mapper import PlateMapper
 
     run, fault = _faulty_run("daq_nan", 0.2, max_distance=2.0,

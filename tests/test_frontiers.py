@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from explorer.frontiers import extract_frontiers, frontier_mask, point_is_valid
-from ugw_slam.errors import GeometryError
+from explorer.planning.frontiers import extract_frontiers, frontier_mask, point_is_valid
+from ugw_slam.core.errors import GeometryError
 from ugw_slam.mapping.grid import GridSpec
 
 

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import (
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import (
     Plate,
     parse_plate_spec,
     plate_to_world,

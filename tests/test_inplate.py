@@ -7,10 +7,10 @@ import numpy as np
 from mapping_synth import lawnmower_world, synthetic_observation
 from scipy.special import ndtr
 
-from ugw_slam.config import Config
-from ugw_slam.geometry import Plate, plate_to_world
+from ugw_slam.core.config import Config
+from ugw_slam.core.geometry import Plate, plate_to_world
+from ugw_slam.evaluation.coverage import coverage
 from ugw_slam.mapping.beamforming import BeamformingMap
-from ugw_slam.mapping.coverage import coverage
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.inplate import InPlateGrid
 from ugw_slam.mapping.mapper import PlateMapper

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from ugw_slam.adapters.lab import LabSettings
-from ugw_slam.adapters.manual import ManualSettings
-from ugw_slam.errors import ConfigError
+from ugw_slam.core.errors import ConfigError
+from ugw_slam.io.adapters.lab import LabSettings
+from ugw_slam.io.adapters.manual import ManualSettings
 
 LAB = """
 [lab]
@@ -44,11 +44,11 @@ def test_lab_toml(tmp_path: Path) -> None:
     assert (lab.acquisition, lab.pose, lab.robot) == ("nidaq", "aruco", "manual")
     assert lab.settings("manual", ManualSettings).tolerance == 0.03
     assert lab.tables["aruco"]["camera"] == 0
-    nidaq = pytest.importorskip("ugw_slam.adapters.nidaq")
+    nidaq = pytest.importorskip("ugw_slam.io.adapters.nidaq")
     s = lab.settings("nidaq", nidaq.NidaqSettings)
     assert (s.device, s.ai_rate, s.record_length, s.trigger_source) == \
         ("Dev2", 400e3, 640, "/Dev2/ai/StartTrigger")
-    aruco = pytest.importorskip("ugw_slam.adapters.aruco")
+    aruco = pytest.importorskip("ugw_slam.io.adapters.aruco")
     a = lab.settings("aruco", aruco.ArucoSettings, exclude=("camera", "images"))
     assert a.reference.ids == (10, 11, 12, 13) and a.reference.centers[1] == (0.2, 0.0)
     assert a.camera_matrix[0] == (900.0, 0.0, 640.0) and a.master_in_plate[0] == -0.3

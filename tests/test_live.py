@@ -16,20 +16,20 @@ import pytest
 from explorer.cli.main import main
 from explorer.cli.record import read_goals
 from explorer.live import LiveAdapters, LiveRun, lab_adapters
-from ugw_slam.adapters.lab import LabSettings
-from ugw_slam.adapters.simulated import (
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError, DatasetError, HardwareError, UgwError
+from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.evaluation.trajectory import max_corner_error
+from ugw_slam.io.adapters.lab import LabSettings
+from ugw_slam.io.adapters.simulated import (
     SimulatedAcquisition,
     SimulatedClock,
     SimulatedPoseSource,
     SimulatedRobot,
 )
-from ugw_slam.backends.trajectory import max_corner_error
-from ugw_slam.config import Config
-from ugw_slam.dataset import read_dataset
-from ugw_slam.errors import ConfigError, DatasetError, HardwareError, UgwError
-from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.io.dataset import read_dataset
 from ugw_slam.offline import process_dataset
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 #: a short run: a few decimetres of exploration
@@ -76,7 +76,7 @@ def test_live_all_simulated_explores_records_and_process_reproduces(tmp_path: Pa
 def test_live_with_a_perfect_tracker_is_the_simulated_loop(tmp_path: Path) -> None:
     """Same decisions: with a noise-free tracker the twins reproduce `run_exploration`
     (the float32 record moves the first echoes by < 1 µm)."""
-    from explorer.loop import run_exploration
+    from explorer.engine.loop import run_exploration
 
     cfg = Config().replace(**{"plate.width": 0.8, "plate.height": 0.5,
                               "simulation.tracker_position_noise": 0.0,
@@ -287,7 +287,7 @@ def test_live_window_draws_the_map_every_few_measurements(tmp_path: Path) -> Non
 
     import matplotlib.pyplot as plt
 
-    import explorer.plots as plots
+    import explorer.experiments.plots as plots
     from explorer.cli.live import LiveWindow
 
     window = LiveWindow(plots.FrameRecorder(0.15), plt, every=2)  # Agg stands in for a display

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from explorer.loop import (
+from explorer.engine.loop import (
     STOP_MAX_DISTANCE,
     STOP_NO_VALID,
     ExplorationRun,
@@ -11,9 +11,9 @@ from explorer.loop import (
     run_exploration,
     safety_margin,
 )
-from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError
-from ugw_slam.observation import EchoObservation
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
+from ugw_slam.sensing.observation import EchoObservation
 
 #: a small plate and grid so that a whole exploration takes a couple of seconds
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,

@@ -7,8 +7,8 @@
 - With those fixed, prior seed 12 flip-flopped between edge goals up to the 30 m limit.
 """
 
-from explorer.loop import run_exploration
-from ugw_slam.config import Config
+from explorer.engine.loop import run_exploration
+from ugw_slam.core.config import Config
 
 
 def _run(seed: int, **overrides: object):  # noqa: ANN202

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from mapping_synth import R_GRID, lawnmower_world, synthetic_observation
 
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError, SignalError, UgwError
-from ugw_slam.geometry import Plate
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError, SignalError, UgwError
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import PlateMapper
-from ugw_slam.observation import EchoObservation
+from ugw_slam.sensing.observation import EchoObservation
 
 SPEC = GridSpec.around((0.0, 0.0), 1.0, 0.01)
 GOOD = EchoObservation(R_GRID, np.zeros(R_GRID.size), np.full(R_GRID.size, 0.1), 0.3)

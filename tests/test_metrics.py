@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from explorer.metrics import (
+from explorer.experiments.metrics import (
     MetricsError,
     common_distance_axis,
     coverage_bands,

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from explorer.motion import (
+from explorer.planning.motion import (
     approachable,
     path_clear,
     plan_path,
     segment_clear,
 )
-from ugw_slam.geometry import Plate
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.clearance import ClearanceGrid
 from ugw_slam.mapping.grid import GridSpec
 

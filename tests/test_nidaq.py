@@ -9,8 +9,8 @@ nidaqmx = pytest.importorskip("nidaqmx")
 
 from nidaqmx.constants import AcquisitionType, TerminalConfiguration  # noqa: E402
 
-from ugw_slam.adapters.nidaq import NidaqAcquisition, NidaqSettings  # noqa: E402
-from ugw_slam.errors import HardwareError  # noqa: E402
+from ugw_slam.core.errors import HardwareError  # noqa: E402
+from ugw_slam.io.adapters.nidaq import NidaqAcquisition, NidaqSettings  # noqa: E402
 
 MAX_RATE = {"ugw_ai": 500e3, "ugw_ao": 900e3}  # USB-6341, one channel each
 
@@ -136,7 +136,7 @@ def test_coerced_rate_is_read_back_and_checked(fake) -> None:
 
 
 def test_tone_burst_buffer(fake) -> None:
-    from ugw_slam.excitation import tone_burst
+    from ugw_slam.physics.excitation import tone_burst
 
     with NidaqAcquisition.with_tone_burst(NidaqSettings(amplitude=2.0), 100e3, 2) as daq:
         burst = tone_burst(100e3, 2, 500e3)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ugw_slam.geometry import Plate
+from ugw_slam.core.geometry import Plate
+from ugw_slam.evaluation.coverage import coverage
 from ugw_slam.mapping.beamforming import BeamformingMap
-from ugw_slam.mapping.coverage import coverage
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.masks import mask_f, region_support, support_function
 from ugw_slam.mapping.occupancy import OccupancyGrid, ism_probability, logit

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from explorer.cli.main import main
-from ugw_slam.config import Config
-from ugw_slam.dataset import DatasetMeta, DatasetWriter, read_dataset
-from ugw_slam.errors import DatasetError, GeometryError, UgwError
-from ugw_slam.excitation import tone_burst
-from ugw_slam.measurement import Measurement
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import DatasetError, GeometryError, UgwError
+from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
+from ugw_slam.io.measurement import Measurement
 from ugw_slam.offline import process_dataset
-from ugw_slam.sensing import SensingPipeline
-from ugw_slam.simulate_dataset import lawnmower_sensor_path, simulate_dataset
+from ugw_slam.physics.excitation import tone_burst
+from ugw_slam.sensing.pipeline import SensingPipeline
+from ugw_slam.simulation.dataset import lawnmower_sensor_path, simulate_dataset
 
 SAMPLE = Path(__file__).resolve().parents[1] / "datasets" / "sample_lawnmower" / \
     "sample_lawnmower.h5"

@@ -3,10 +3,15 @@
 import numpy as np
 import pytest
 
-from explorer.oracle import DiskCoverageRaster, oracle_distance, oracle_from_config, sample_polyline
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate
+from explorer.experiments.oracle import (
+    DiskCoverageRaster,
+    oracle_distance,
+    oracle_from_config,
+    sample_polyline,
+)
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
 
 PLATE = Plate.rectangle(1.7, 1.0)
 

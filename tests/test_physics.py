@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ugw_slam.config import Config, MaterialConfig
-from ugw_slam.errors import ConfigError
+from ugw_slam.core.config import Config, MaterialConfig
+from ugw_slam.core.errors import ConfigError
 from ugw_slam.physics.dispersion import characteristic, lamb_curves
 from ugw_slam.physics.material import STEEL, Material
 

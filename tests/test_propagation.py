@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from scipy.signal import hilbert
 
-from ugw_slam.config import Config
-from ugw_slam.echo import crosstalk_window, envelope
-from ugw_slam.errors import ConfigError
-from ugw_slam.excitation import tone_burst
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
 from ugw_slam.physics.dispersion import lamb_curves
+from ugw_slam.physics.excitation import tone_burst
 from ugw_slam.physics.material import STEEL
-from ugw_slam.propagation import PropagationModel
-from ugw_slam.sensing import SensingPipeline
+from ugw_slam.physics.propagation import PropagationModel
+from ugw_slam.sensing.echo import crosstalk_window, envelope
+from ugw_slam.sensing.pipeline import SensingPipeline
 
 RATES = [1.25e6, 500e3]
 

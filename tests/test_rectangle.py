@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from mapping_synth import R_GRID, lawnmower_world, synthetic_observation
 
-from ugw_slam.config import Config
-from ugw_slam.geometry import Plate
+from ugw_slam.core.config import Config
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import PlateMapper
 from ugw_slam.mapping.masks import support_function
 from ugw_slam.mapping.rectangle import estimate_rectangle, rectangle_errors
-from ugw_slam.observation import EchoObservation
+from ugw_slam.sensing.observation import EchoObservation
 
 
 def synthetic_run(w: float, h: float, angle: float, origin: tuple[float, float],
@@ -100,8 +100,8 @@ def test_none_before_the_first_measurement() -> None:
 
 @pytest.mark.parametrize("spec", ["1.5x2.0:0:0,0", "1.2x0.8:12:0.35,-0.2"])
 def test_simulated_short_path_meets_the_accuracy_targets(spec: str) -> None:
-    pytest.importorskip("ugw_slam.simulator")
-    pytest.importorskip("ugw_slam.sensing")
+    pytest.importorskip("ugw_slam.simulation.simulator")
+    pytest.importorskip("ugw_slam.sensing.pipeline")
     import importlib.util
     from pathlib import Path
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from explorer.robot import ParticleRobot, PoseSource, UnicycleRobot, make_robot
-from ugw_slam.config import RobotConfig
-from ugw_slam.errors import ConfigError
+from explorer.sim.robot import ParticleRobot, PoseSource, UnicycleRobot, make_robot
+from ugw_slam.core.config import RobotConfig
+from ugw_slam.core.errors import ConfigError
 
 
 def test_particle_moves_straight_by_the_step():

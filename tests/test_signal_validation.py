@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ugw_slam.config import Config
-from ugw_slam.errors import SignalError
-from ugw_slam.sensing import SensingPipeline
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import SignalError
+from ugw_slam.sensing.pipeline import SensingPipeline
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 CFG = Config()
 PIPE = SensingPipeline.from_config(CFG)

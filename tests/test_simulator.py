@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate
-from ugw_slam.sensing import SensingPipeline
-from ugw_slam.simulator import PulseEchoSimulator
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
+from ugw_slam.sensing.pipeline import SensingPipeline
+from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 RATES = [1.25e6, 500e3]
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from explorer.cli.main import main
-from explorer.loop import run_exploration
-from explorer.robot import WheelOdometry
-from ugw_slam.backends.trajectory import read_tum
-from ugw_slam.config import BackendConfig, Config
+from explorer.engine.loop import run_exploration
+from explorer.sim.robot import WheelOdometry
+from ugw_slam.core.config import BackendConfig, Config
+from ugw_slam.evaluation.trajectory import read_tum
 
 #: a small plate so that a whole exploration takes a few seconds (as in test_loop.py)
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
@@ -101,8 +101,8 @@ def test_the_reported_plate_is_mapped_at_the_final_smoothed_poses():
     # when a sensor position moved by > backend.rebuild_tolerance (3 cm), so at the end they
     # were built at poses up to 1.9 cm from the final ones (corner error 3.70 cm scored;
     # 1.6 mm after this 3 m run)
-    from explorer.loop import ExplorationRun
-    from ugw_slam.geometry import sensor_position
+    from explorer.engine.loop import ExplorationRun
+    from ugw_slam.core.geometry import sensor_position
     from ugw_slam.mapping.mapper import PlateMapper
 
     cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 8,
@@ -132,8 +132,8 @@ def test_a_rebuild_replays_the_gate_and_takes_retracted_echoes_out_of_the_maps()
     the rectangle's edge out past it (slam_accuracy --outliers 0.1, seed 1: 86 cm corner
     error). A dropped echo stays dropped at the rebuild, and the disks are re-placed at the
     smoothed positions."""
-    from explorer.loop import ExplorationRun
-    from ugw_slam.observation import EchoObservation
+    from explorer.engine.loop import ExplorationRun
+    from ugw_slam.sensing.observation import EchoObservation
 
     cfg = Config().replace(**{**SMALL, "backend.kind": "factor-graph",
                               "explorer.max_distance": 0.3})
@@ -162,7 +162,7 @@ def test_a_rebuild_replays_the_gate_and_takes_retracted_echoes_out_of_the_maps()
     assert run.mapper.observations[dropped].first_echo is None
     assert run.mapper.observations[-1].first_echo == pytest.approx(true - 0.02)
     assert too_long in run.clearance.retracted_tags and not run._unmap
-    from ugw_slam.geometry import sensor_position
+    from ugw_slam.core.geometry import sensor_position
     at = sensor_position(poses[np.array(run._pose_index)], run.robot.sensor_offset)
     np.testing.assert_allclose(run.mapper.positions, at, atol=1e-12)
 
@@ -175,7 +175,7 @@ def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
     import sys
     from pathlib import Path
 
-    from explorer.loop import ExplorationRun
+    from explorer.engine.loop import ExplorationRun
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     from slam_accuracy import OutlierPipeline

@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from explorer.strategies import (
+from explorer.planning.strategies import (
     STRATEGIES,
     PlanningContext,
     Strategy,
     make_strategy,
     utilities,
 )
-from ugw_slam.config import ExplorerConfig
-from ugw_slam.errors import ConfigError
-from ugw_slam.geometry import Plate
+from ugw_slam.core.config import ExplorerConfig
+from ugw_slam.core.errors import ConfigError
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
 
 SPEC = GridSpec((0.0, 0.0), 0.01, (100, 200))

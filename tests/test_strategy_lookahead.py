@@ -1,28 +1,28 @@
-"""The path-gain planner (explorer.strategies_lookahead): union coverage along a path, the
+"""The path-gain planner (explorer.planning.pathgain): union coverage along a path, the
 case where it disagrees with the thesis' point gain, ambiguity of opposite sides, a run."""
 
 import numpy as np
 import pytest
 
-from explorer.loop import run_exploration
-from explorer.strategies import (
-    STRATEGIES,
-    PlanningContext,
-    make_strategy,
-    replan_distance,
-    utilities,
-)
-from explorer.strategies_lookahead import (
+from explorer.engine.loop import run_exploration
+from explorer.planning.pathgain import (
     PathGainStrategy,
     ambiguous_axes,
     gain_cells,
     side_support,
     swept_cells,
 )
-from explorer.utility import gain_radius, information_gain
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate
+from explorer.planning.strategies import (
+    STRATEGIES,
+    PlanningContext,
+    make_strategy,
+    replan_distance,
+    utilities,
+)
+from explorer.planning.utility import gain_radius, information_gain
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
 
 

@@ -1,15 +1,15 @@
-"""The fault-injection campaign (explorer/stress.py, `ugw stress`): rows, crashes, the CLI."""
+"""The fault-injection campaign (`ugw stress`): rows, crashes, the CLI."""
 
 import json
 
 import pytest
 
-from explorer.benchmark import RunRecord
 from explorer.cli.main import main
-from explorer.loop import ExplorationRun
-from explorer.stress import Cell, FaultRun, run_campaign, summarize, write_outputs
-from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError
+from explorer.engine.loop import ExplorationRun
+from explorer.experiments.benchmark import RunRecord
+from explorer.experiments.stress import Cell, FaultRun, run_campaign, summarize, write_outputs
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
 
 #: a small plate, a short run: one exploration takes well under a second
 TINY = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,

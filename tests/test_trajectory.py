@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ugw_slam.backends.trajectory import (
+from ugw_slam.core.errors import DatasetError, GeometryError
+from ugw_slam.core.geometry import Plate, rotation
+from ugw_slam.evaluation.trajectory import (
     align_se2,
     ate_rmse,
     max_corner_error,
@@ -19,8 +21,6 @@ from ugw_slam.backends.trajectory import (
     transform_poses,
     write_tum,
 )
-from ugw_slam.errors import DatasetError, GeometryError
-from ugw_slam.geometry import Plate, rotation
 
 
 def _poses(n: int = 50, seed: int = 0) -> np.ndarray:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from explorer.utility import (
+from explorer.planning.utility import (
     argmax_random_tie,
     cell_entropy,
     gain_radius,
@@ -11,8 +11,8 @@ from explorer.utility import (
     minmax_normalise,
     utility,
 )
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import Plate
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
 
 

@@ -40,21 +40,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ugw_slam.backends import BACKENDS, make_backend
-from ugw_slam.backends.base import PlateStability, heard_echoes
-from ugw_slam.backends.echo_model import between, compose
-from ugw_slam.backends.trajectory import max_corner_error
-from ugw_slam.config import Config, MaterialConfig
-from ugw_slam.dataset import Dataset, read_dataset
-from ugw_slam.errors import ConfigError, DatasetError, SignalError
-from ugw_slam.geometry import Plate, sensor_position
+from ugw_slam.core.config import Config, MaterialConfig
+from ugw_slam.core.errors import ConfigError, DatasetError, SignalError
+from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.estimation import BACKENDS, make_backend
+from ugw_slam.estimation.base import PlateStability, heard_echoes
+from ugw_slam.estimation.echo_model import between, compose
+from ugw_slam.evaluation.trajectory import max_corner_error
+from ugw_slam.io.dataset import Dataset, read_dataset
 from ugw_slam.mapping.clearance import gate_echoes
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import GRID_KINDS, PlateMapper
 from ugw_slam.mapping.rectangle import RectangleEstimate
-from ugw_slam.observation import EchoObservation
 from ugw_slam.physics.material import STEEL
-from ugw_slam.sensing import SensingPipeline
+from ugw_slam.sensing.observation import EchoObservation
+from ugw_slam.sensing.pipeline import SensingPipeline
 
 FloatArray = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """`ugw benchmark`: Monte-Carlo comparison of exploration strategies (Tables 3.2 / 4.1).
 
 Writes results.json (every run's trace), result.json (the summary), table.md, table.csv
-and coverage.png into --out; the oracle row is the physical bound of explorer.oracle.
+and coverage.png into --out; the oracle row is the physical bound of explorer.experiments.oracle.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from explorer.benchmark import DEFAULT_STRATEGIES
 from explorer.cli.options import add_world_arguments, world_overrides
-from ugw_slam.config import Config
-from ugw_slam.errors import ConfigError
+from explorer.experiments.benchmark import DEFAULT_STRATEGIES
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
 
 NAME = "benchmark"
 HELP = ("Monte-Carlo comparison of strategies: c70/c80/c83 tables, coverage-vs-distance "
@@ -51,7 +51,7 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _check_strategies(names: list[str]) -> None:
-    from explorer.strategies import STRATEGIES
+    from explorer.planning.strategies import STRATEGIES
 
     unknown = [n for n in names if n not in STRATEGIES]
     if unknown:
@@ -60,7 +60,7 @@ def _check_strategies(names: list[str]) -> None:
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
-    from explorer.benchmark import SAFETY_DISTANCE_M, run_benchmark, write_outputs
+    from explorer.experiments.benchmark import SAFETY_DISTANCE_M, run_benchmark, write_outputs
 
     _check_strategies(args.strategies)
     result = run_benchmark(config, args.strategies, args.runs, workers=args.workers,

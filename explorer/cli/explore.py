@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from explorer.cli.options import add_world_arguments, world_overrides
-from ugw_slam.config import Config
+from ugw_slam.core.config import Config
 
 NAME = "explore"
 HELP = "autonomous frontier exploration of a simulated plate (writes result.json, figures)"
@@ -41,9 +41,9 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
-    from explorer.loop import run_exploration
-    from explorer.plots import FrameRecorder, save_snapshots, write_gif
-    from ugw_slam.cli.common import write_json
+    from explorer.cli.common import write_json
+    from explorer.engine.loop import run_exploration
+    from explorer.experiments.plots import FrameRecorder, save_snapshots, write_gif
 
     recorder = FrameRecorder(config.explorer.rho)
     states = []
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     data["wall_time_s"] = round(wall, 3)
     write_json(out / "result.json", data)
     if result.trajectory_estimate is not None and result.trajectory_true is not None:
-        from ugw_slam.backends.trajectory import write_tum
+        from ugw_slam.evaluation.trajectory import write_tum
 
         dt = config.explorer.measure_step / config.robot.max_speed
         times = dt * np.arange(len(result.trajectory_true))

@@ -25,7 +25,7 @@ import numpy as np
 
 from explorer.cli.explore import STRATEGY_NAMES
 from explorer.cli.options import add_world_arguments, world_overrides
-from ugw_slam.config import Config
+from ugw_slam.core.config import Config
 
 NAME = "live"
 HELP = "the live loop: explore through the adapters (simulated by default) and record a dataset"
@@ -68,7 +68,7 @@ def has_display() -> bool:
 
 
 class LiveWindow:
-    """Interactive map window: the Fig.-3.10 snapshot (explorer.plots) every `every`
+    """Interactive map window: the Fig.-3.10 snapshot (explorer.experiments.plots) every `every`
     measurements. Open it with `LiveWindow.open`, which returns None without a display."""
 
     def __init__(self, recorder: Any, plt: Any, every: int) -> None:
@@ -99,7 +99,7 @@ class LiveWindow:
     def __call__(self, state: Any) -> None:
         if state.step % self.every:
             return
-        from explorer.plots import plot_snapshot
+        from explorer.experiments.plots import plot_snapshot
 
         self.ax.clear()
         plot_snapshot(self.ax, self.recorder.capture(state))
@@ -133,10 +133,10 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
              goals: Callable[[bool], np.ndarray] | None = None) -> int:
     """Shared body of `ugw live` (goals None: explore) and `ugw record` (goals(simulated) →
     sensor goals in the loop's frame)."""
-    import explorer.plots as plots
+    import explorer.experiments.plots as plots
+    from explorer.cli.common import write_json
     from explorer.live import FAULT_STOPS, STOP_INTERRUPTED, LiveRun, lab_adapters
-    from ugw_slam.adapters.lab import LabSettings
-    from ugw_slam.cli.common import write_json
+    from ugw_slam.io.adapters.lab import LabSettings
 
     lab = LabSettings.from_toml(args.lab) if args.lab is not None else None
     dataset = args.dataset if args.dataset is not None else out / "dataset.h5"

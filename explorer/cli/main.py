@@ -19,25 +19,25 @@ import importlib  # noqa: E402
 import re  # noqa: E402
 import sys  # noqa: E402
 
-from ugw_slam.cli.common import (  # noqa: E402
+from explorer.cli.common import (  # noqa: E402
     add_common_arguments,
     one_line_usage_errors,
     run_command,
 )
 
-#: (name, module, one-line help). Each module follows `ugw_slam.cli.common.Subcommand`.
+#: (name, module, one-line help). Each module follows `explorer.cli.common.Subcommand`.
 SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("benchmark", "explorer.cli.benchmark",
      "Monte-Carlo comparison of strategies (c_X tables, coverage bands, physical bound)"),
-    ("dispersion", "ugw_slam.cli.dispersion",
+    ("dispersion", "explorer.cli.dispersion",
      "A0/S0 phase and group velocity curves (Rayleigh–Lamb) as PNG and CSV"),
-    ("echo", "ugw_slam.cli.echo",
+    ("echo", "explorer.cli.echo",
      "simulate one pulse-echo record and detect its first echo (like Fig. 3.9)"),
     ("explore", "explorer.cli.explore",
      "autonomous frontier exploration of a simulated plate (the main job)"),
-    ("process", "ugw_slam.cli.process",
+    ("process", "explorer.cli.process",
      "offline processing of a recorded dataset: echoes, plate estimate, grids, TUM trajectory"),
-    ("simulate-dataset", "ugw_slam.cli.simulate_dataset",
+    ("simulate-dataset", "explorer.cli.simulate_dataset",
      "write a simulated format-v1 dataset (lawn-mower or exploration path) with tracker noise, "
      "odometry drift and model mismatch"),
     ("stress", "explorer.cli.stress",

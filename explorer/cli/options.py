@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ugw_slam.backends import BACKENDS
-from ugw_slam.cli.common import plate_overrides
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import parse_plate_spec
+from explorer.cli.common import plate_overrides
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import parse_plate_spec
+from ugw_slam.estimation import BACKENDS
 
 
 def plate_spec(text: str) -> tuple[float, float, float, float, float]:

@@ -19,8 +19,8 @@ import numpy as np
 
 from explorer.cli.live import add_live_arguments, run_live
 from explorer.cli.options import add_world_arguments, world_overrides
-from ugw_slam.config import Config
-from ugw_slam.errors import UgwError
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import UgwError
 
 NAME = "record"
 HELP = "record a dataset along a lawn-mower path or CSV goals through the adapters"

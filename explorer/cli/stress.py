@@ -1,4 +1,4 @@
-"""`ugw stress`: the fault-injection campaign (issue 8), see explorer/stress.py.
+"""`ugw stress`: the fault-injection campaign (issue 8), see explorer/experiments/stress.py.
 
 Writes stress.json (one row per scenario × strategy), result.json (the rows, the settings
 and every run), table.md, crashes.log and stress.png into --out.
@@ -13,7 +13,7 @@ from typing import Any
 
 from explorer.cli.benchmark import _check_strategies
 from explorer.cli.options import add_world_arguments, world_overrides
-from ugw_slam.config import Config
+from ugw_slam.core.config import Config
 
 NAME = "stress"
 HELP = ("fault-injection campaign: outlier/dropped echoes, tag noise/dropouts/jumps, DAQ "
@@ -29,7 +29,7 @@ def _name_list(text: str) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from explorer.faults import SCENARIOS
+    from explorer.sim.faults import SCENARIOS
 
     parser.add_argument("--runs", type=int, default=20,
                         help="runs per scenario and strategy, seeds S..S+N-1 (default 20)")
@@ -52,8 +52,8 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
-    from explorer.benchmark import SAFETY_DISTANCE_M
-    from explorer.stress import Cell, all_cells, run_campaign, write_outputs
+    from explorer.experiments.benchmark import SAFETY_DISTANCE_M
+    from explorer.experiments.stress import Cell, all_cells, run_campaign, write_outputs
 
     _check_strategies(args.strategies)
     cells = all_cells() if args.scenarios is None else [Cell.parse(s) for s in args.scenarios]

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.geometry import as_points
+from ugw_slam.core.geometry import as_points
 from ugw_slam.mapping.grid import GridSpec
 
 FloatArray = NDArray[np.float64]

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import as_points
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import as_points
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import ndtr
 
-from ugw_slam.errors import GeometryError
+from ugw_slam.core.errors import GeometryError
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.occupancy import LogOddsGrid, _checked_echo, logit
 

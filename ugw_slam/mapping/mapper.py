@@ -20,9 +20,9 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.config import Config
-from ugw_slam.errors import GeometryError, SignalError
-from ugw_slam.geometry import as_points
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError, SignalError
+from ugw_slam.core.geometry import as_points
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.inplate import InPlateGrid
@@ -30,7 +30,7 @@ from ugw_slam.mapping.masks import Q_LEVELS, filtered_map, q_steps, region_suppo
 from ugw_slam.mapping.occupancy import OccupancyGrid
 from ugw_slam.mapping.radius import RadiusGrid
 from ugw_slam.mapping.rectangle import RectangleEstimate, estimate_rectangle
-from ugw_slam.observation import EchoObservation
+from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
 GRID_KINDS = ("occupancy", "inplate")

@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.errors import GeometryError
-from ugw_slam.geometry import as_points
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import as_points
 from ugw_slam.mapping.grid import GridSpec
 
 FloatArray = NDArray[np.float64]

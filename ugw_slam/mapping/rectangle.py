@@ -19,7 +19,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
-from ugw_slam.geometry import Plate
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.beamforming import BeamformingMap
 
 FloatArray = NDArray[np.float64]

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from ugw_slam.errors import ConfigError
+from ugw_slam.core.errors import ConfigError
 from ugw_slam.physics.material import Material
 
 FloatArray = NDArray[np.float64]

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 
 from scipy.optimize import brentq
 
-from ugw_slam.errors import ConfigError
+from ugw_slam.core.errors import ConfigError
 
 if TYPE_CHECKING:
-    from ugw_slam.config import MaterialConfig
+    from ugw_slam.core.config import MaterialConfig
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from matplotlib.axes import Axes
 from matplotlib.patches import Circle, Polygon
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.geometry import Plate
+from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.rectangle import RectangleEstimate

@@ -9,8 +9,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from numpy.typing import NDArray
 
-from ugw_slam.observation import EchoObservation
 from ugw_slam.physics.dispersion import MODES, DispersionCurves
+from ugw_slam.sensing.observation import EchoObservation
 
 MODE_COLORS = {"A0": "tab:blue", "S0": "tab:red"}
 

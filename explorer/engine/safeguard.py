@@ -1,0 +1,162 @@
+"""Safety checks of one exploration run under faults (issue 8; beyond the thesis).
+
+The thesis assumes a working tracker and DAQ. Here every measurement passes three checks
+before it reaches the mapper, and the run stops safely when they keep failing:
+
+- Record: a record the sensing pipeline refuses (SignalError: NaN samples, clipping, an
+  empty or constant record) is a lost measurement: no echo, nothing mapped.
+  `explorer.max_lost_records` lost records in a row stop the run ("signal_lost").
+- Pose (ground-truth mode, a tracker): a LOST reading (NaN) is not mapped. A reading is a
+  pose jump, and is not mapped either, when it lies farther from the last accepted sensor
+  position than the sensor path travelled since then plus `explorer.pose_jump_tolerance`
+  (the sensor cannot move farther than its path length: |p_k − p_j| ≤ s_k − s_j). The
+  position the planner uses stays the last accepted one. A jump small enough to pass (at
+  most the travel plus the tolerance) would make every later correct reading look like a
+  jump, so the anchor is re-set when REANCHOR_AGREEMENTS consecutive readings agree with
+  each other by the same bound and move by at least half the travel between them (a frozen
+  tracker, repeating one position, never agrees). `explorer.max_pose_losses` measurements
+  in a row without an accepted pose stop the run ("tracker_lost").
+- Consistency: `explorer.max_rejected_echoes` first echoes in a row rejected (the robot
+  then drives without an accepted echo, typically because a wrong echo that passed the
+  gate made the earlier ones look short), or over the last `explorer.consistency_window`
+  mapped measurements, a share of
+  rejected first echoes (dropped by the loop's echo gate, or a clearance disk retracted)
+  above `explorer.max_rejected_echo_share`, or over the last window of tracker readings a
+  share of pose jumps above `explorer.max_pose_jump_share`, stops the run
+  ("inconsistent_estimate").
+
+Stopping (rather than a conservative fallback such as creeping on with a larger margin) is
+the chosen behaviour: a stopped robot is on the plate by construction, and every trigger
+above means the inputs the safety layer relies on (tracked position, first echoes) can no
+longer be trusted. docs/reliability.md gives the reasoning and the measured cost.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.core.config import ExplorerConfig
+from ugw_slam.core.errors import SignalError
+from ugw_slam.sensing.observation import EchoObservation
+
+_DEFAULTS = ExplorerConfig()
+
+FloatArray = NDArray[np.float64]
+
+STOP_SIGNAL_LOST = "signal_lost"
+STOP_TRACKER_LOST = "tracker_lost"
+STOP_INCONSISTENT = "inconsistent_estimate"
+#: consecutive mutually consistent tracker readings that re-set a (wrong) anchor
+REANCHOR_AGREEMENTS = 2
+
+
+class Pipeline(Protocol):
+    def process(self, signal: ArrayLike) -> EchoObservation: ...
+
+
+@dataclass
+class Safeguard:
+    """The checks of the module docstring for one run; `stop_reason` says when to stop."""
+
+    last_xy: FloatArray                   # last accepted sensor position (world frame)
+    # the bounds default to the explorer section's (one source: ugw_slam.core.config)
+    pose_jump_tolerance: float = _DEFAULTS.pose_jump_tolerance
+    max_pose_losses: int = _DEFAULTS.max_pose_losses
+    max_lost_records: int = _DEFAULTS.max_lost_records
+    window: int = _DEFAULTS.consistency_window
+    max_rejected_echo_share: float = _DEFAULTS.max_rejected_echo_share
+    max_pose_jump_share: float = _DEFAULTS.max_pose_jump_share
+    last_travel: float = 0.0              # sensor path length at the last accepted pose
+    lost_records: int = 0
+    lost_poses: int = 0
+    pose_jumps: int = 0
+    consecutive_lost_records: int = 0
+    consecutive_pose_losses: int = 0
+    max_rejected_echoes: int = _DEFAULTS.max_rejected_echoes
+    consecutive_rejected_echoes: int = 0
+    reanchors: int = 0
+    last_signal_error: str = ""
+    _echo_rejected: deque[bool] = field(init=False, repr=False)
+    _jumped: deque[bool] = field(init=False, repr=False)
+    _previous: tuple[FloatArray, float] | None = field(default=None, init=False, repr=False)
+    _agreements: int = field(default=0, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.last_xy = np.asarray(self.last_xy, dtype=float).copy()
+        self._echo_rejected = deque(maxlen=self.window)
+        self._jumped = deque(maxlen=self.window)
+
+    @classmethod
+    def from_config(cls, ex: ExplorerConfig, start_xy: ArrayLike) -> Safeguard:
+        """The checks with the explorer section's bounds, starting at the known start."""
+        return cls(np.asarray(start_xy, dtype=float), ex.pose_jump_tolerance,
+                   ex.max_pose_losses, ex.max_lost_records, ex.consistency_window,
+                   ex.max_rejected_echo_share, ex.max_pose_jump_share,
+                   max_rejected_echoes=ex.max_rejected_echoes)
+
+    def observe(self, pipeline: Pipeline, signal: ArrayLike) -> EchoObservation | None:
+        """The pipeline's observation of `signal`, or None for a record it refuses."""
+        try:
+            obs = pipeline.process(signal)
+        except SignalError as exc:
+            self.lost_records += 1
+            self.consecutive_lost_records += 1
+            self.last_signal_error = str(exc)
+            return None
+        self.consecutive_lost_records = 0
+        return obs
+
+    def check_pose(self, tracked_xy: ArrayLike, travelled: float) -> FloatArray | None:
+        """The tracked sensor position if it is plausible, None when it is LOST (NaN) or a
+        jump: |p − p_last| > (s − s_last) + tolerance, s the sensor path length (module
+        docstring, also for the re-anchoring)."""
+        p = np.asarray(tracked_xy, dtype=float)
+        lost = not bool(np.all(np.isfinite(p)))
+        previous, self._previous = self._previous, None if lost else (p.copy(), travelled)
+        agrees = (not lost and previous is not None
+                  and self._consistent(p, travelled, *previous)
+                  and float(np.hypot(*(p - previous[0]))) >= 0.5 * (travelled - previous[1]))
+        self._agreements = self._agreements + 1 if agrees else 0
+        jump = not lost and not self._consistent(p, travelled, self.last_xy, self.last_travel)
+        if jump and self._agreements >= REANCHOR_AGREEMENTS:
+            jump = False
+            self.reanchors += 1
+        self._jumped.append(jump)
+        if lost or jump:
+            self.lost_poses += lost
+            self.pose_jumps += jump
+            self.consecutive_pose_losses += 1
+            return None
+        self.last_xy, self.last_travel = p.copy(), float(travelled)
+        self.consecutive_pose_losses = 0
+        return p
+
+    def _consistent(self, p: FloatArray, travelled: float, q: FloatArray,
+                    q_travelled: float) -> bool:
+        """|p − q| ≤ (s_p − s_q) + tolerance."""
+        return float(np.hypot(*(p - q))) <= travelled - q_travelled + self.pose_jump_tolerance
+
+    def note_echo(self, rejected: bool) -> None:
+        """Whether a mapped measurement's first echo was rejected (echo gate, or the
+        clearance disk it shows too long retracted)."""
+        self._echo_rejected.append(rejected)
+        self.consecutive_rejected_echoes = self.consecutive_rejected_echoes + 1 if rejected else 0
+
+    def stop_reason(self) -> str:
+        """"" while the run may go on, else why it must stop (module docstring)."""
+        if self.consecutive_lost_records >= self.max_lost_records:
+            return STOP_SIGNAL_LOST
+        if self.consecutive_pose_losses >= self.max_pose_losses:
+            return STOP_TRACKER_LOST
+        if self.consecutive_rejected_echoes >= self.max_rejected_echoes:
+            return STOP_INCONSISTENT
+        for flags, share in ((self._echo_rejected, self.max_rejected_echo_share),
+                             (self._jumped, self.max_pose_jump_share)):
+            if len(flags) == self.window and sum(flags) > share * self.window:
+                return STOP_INCONSISTENT
+        return ""

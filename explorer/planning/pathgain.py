@@ -1,0 +1,413 @@
+"""Path-gain planner: expected coverage gathered ALONG the way, with a two-goal lookahead.
+
+The thesis utility (eq. 3.16) scores a frontier point p_k by the gain of one measurement at
+p_k. The robot, however, measures every Δ along its path, and every measurement at q labels
+(roughly) the disk of radius D(q) around q, D the distance to the nearest edge. This
+strategy scores a sensor path by the area it is expected to add to the in-plate region,
+counted once (union of disks), per metre travelled:
+
+    q_m = s + min(mΔ', L) u,  m = 1 … ⌈L/Δ'⌉                  samples along s → g (length L)
+    r_m = max(D_M̂(q_m) − ε, 0)                                expected disk radius from M̂
+    A(path) = Σ_c a_c w_c · 1[∃m: |c − q_m| ≤ r_m]            expected new area (union)
+    J(g_1, g_2) = A(s → g_1 → g_2) / (L_1 + L_2 + κ(|Δψ_0| + |Δψ_1|) + L_0 + μ D_go)
+
+- w_c = 1 for cells not yet labelled in-plate and not known to be outside (the grid value
+  lies in [δ_w, p_out]), 0 otherwise; a_c is the cell area. The grid is pooled into
+  `pool` × `pool` blocks (a block counts its unlabelled fine cells), so that the union test
+  runs on a few thousand blocks.
+- ε shrinks the disks for the inverse sensor model, whose free-space evidence fades within
+  about 2σ of d* (eq. 3.7), and for the echo bias.
+- g_1 is one of the valid candidates (the only goals the loop will drive to); g_2 ranges over
+  a lattice of points inside M̂ at least ρ_2 from its edges (a look-ahead only: it is never
+  driven to unless it becomes a candidate). g_2 may also be "none" (J = A(s → g_1)/(L_1 +
+  L_0)). Only the `top_k` first goals by the one-goal score are extended.
+- κ [m/rad] is a turning penalty: Δψ_0 is the angle between the last direction of travel
+  and s → g_1, Δψ_1 the angle at g_1. It also acts as goal hysteresis (keeping the heading
+  is cheaper than flip-flopping); on top of it, a candidate within `hysteresis_radius` of
+  the previous goal has its score multiplied by (1 + η).
+- L_0 keeps the rate finite for very short paths (a detour of a few centimetres with a
+  little gain must not beat a long, rich path).
+- D_go is the area-weighted mean distance from the path's end to the area it leaves
+  unlabelled: a path that leaves a pocket behind pays μ per metre of the way back. The
+  one-goal option (J = A(s → g_1)/(L_1 + L_0 + μ D_go(g_1))) pays it too, so that the
+  two-goal paths compete with it on the same terms.
+- Remembered sides: during the first `memory` of travel the gain is computed on M̂ with
+  every side pushed out to the farthest position a parallel side of an earlier estimate had
+  (at the start the estimate flips between the true plate and a square whose unheard sides
+  hug the known region; the planner keeps aiming at the larger one).
+- Unheard sides: during the same `memory`, a side of M̂ that fewer than `heard_count`
+  mapped echoes explain (|D_k(q_i) − d_i| < `heard_tolerance`, `side_support`) is pushed
+  out by `optimism` for the gain. Such a side only hugs the known region, so the plate may
+  go on beyond it; the sides the echoes keep touching are where it ends. After a move has
+  shown which pair of a square M̂ is real, this is what sends the sensor along the other
+  axis instead of into a corner of the square.
+- Resolving which side was heard: while the sensor sits midway between two opposite sides
+  of M̂ (`ambiguous_axes`) during the first `resolve_limit` of travel, the candidate that
+  moves it farthest across the pairs is taken (plus half its depth in M̂, minus a
+  heading-change penalty); then the first echoes show which of the two sides is real. A
+  pair counts only while M̂ is a square (sides within `resolve_square`) or the sensor has
+  not yet moved `resolve_span` across it: between two sides that were both heard from
+  different places there is nothing to resolve. During the `opening` the move goes across
+  every pair at once (the diagonal away from a start corner); later, with both pairs of a
+  square M̂ ambiguous, it goes along ONE axis: a diagonal move keeps the sensor on the
+  square's diagonal, where an echo from one unheard side fits the other just as well, and
+  settles nothing. After a one-axis move the loop is asked to replan within
+  `resolve_replan` (`replan_step`, read by the loop instead of s_exp): a few echoes settle
+  the pair, and a wrong guess then costs centimetres, not a 20 cm leg. The turn in the
+  resolving score is measured from the heading the robot was set down with
+  (PlanningContext.heading at the first plan): facing into the plate, it picks the inward
+  diagonal of the four the first echo cannot tell apart.
+
+The straight segment s → g_1 stands for the loop's safe path (it is straight whenever the
+straight segment is clear); the strategy only ranks candidates, and the loop still plans
+and re-checks every motion through the in-plate region, so all safety properties of the
+candidates (radius grid ≥ ρ, approachability) and of the motion layer are kept.
+Before the first estimate M̂ the thesis utility (without M̂) decides. All sums over cells are numpy
+broadcasts; the only Python loop runs over the samples along the paths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from explorer.planning.strategies import STRATEGIES, PlanningContext, utilities
+from explorer.planning.utility import argmax_random_tie
+from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.geometry import Plate
+from ugw_slam.mapping.grid import GridSpec
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class GainCells:
+    """Pooled unlabelled area inside M̂: block centres (C, 2) and their area a_c w_c (C,)."""
+
+    xy: FloatArray
+    area: FloatArray
+
+
+def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int = 3,
+               covered_below: float = 0.2, outside_above: float = 0.8) -> GainCells:
+    """Blocks of `pool`×`pool` cells holding the area still to be labelled inside M̂.
+
+    A fine cell counts (w_c = 1) when its value lies in [covered_below, outside_above] and
+    its centre lies inside M̂; a block's area is its count times the cell area, its centre
+    the centre of the block.
+    """
+    prob = np.asarray(probability, dtype=float)
+    if prob.shape != spec.shape:
+        raise GeometryError(f"probability: shape {prob.shape} does not match the grid "
+                            f"{spec.shape}")
+    if pool < 1:
+        raise GeometryError(f"pool: must be >= 1, got {pool}")
+    x0, y0, x1, y1 = plate.bounds
+    ny, nx = spec.shape
+    j0 = max(int(np.floor((x0 - spec.origin[0]) / spec.cell)), 0)
+    i0 = max(int(np.floor((y0 - spec.origin[1]) / spec.cell)), 0)
+    j1 = min(int(np.ceil((x1 - spec.origin[0]) / spec.cell)), nx)
+    i1 = min(int(np.ceil((y1 - spec.origin[1]) / spec.cell)), ny)
+    if i1 <= i0 or j1 <= j0:
+        return GainCells(np.zeros((0, 2)), np.zeros(0))
+    # pad the window to whole blocks (padding cells carry no weight)
+    hb, wb = -(-(i1 - i0) // pool), -(-(j1 - j0) // pool)
+    rows = i0 + np.arange(hb * pool)
+    cols = j0 + np.arange(wb * pool)
+    xs = spec.origin[0] + (cols + 0.5) * spec.cell
+    ys = spec.origin[1] + (rows + 0.5) * spec.cell
+    p = np.full((hb * pool, wb * pool), -1.0)
+    p[:i1 - i0, :j1 - j0] = prob[i0:i1, j0:j1]
+    gx, gy = np.meshgrid(xs, ys)
+    inside = plate.contains(np.column_stack([gx.ravel(), gy.ravel()])).reshape(p.shape)
+    weight = (p >= covered_below * (1.0 - 1e-6)) & (p <= outside_above) & inside
+    counts = weight.reshape(hb, pool, wb, pool).sum(axis=(1, 3)).ravel()
+    bx = xs.reshape(wb, pool).mean(axis=1)
+    by = ys.reshape(hb, pool).mean(axis=1)
+    cx, cy = np.meshgrid(bx, by)
+    keep = counts > 0
+    xy = np.column_stack([cx.ravel()[keep], cy.ravel()[keep]])
+    return GainCells(xy, counts[keep] * spec.cell**2)
+
+
+def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: Plate,
+                step: float, shrink: float, covered: BoolArray | None = None,
+                first_sample: bool = False, max_length: FloatArray | None = None) -> BoolArray:
+    """Union of the expected measurement disks along straight paths (the indicator in A).
+
+    For each path k (starts[k] → ends[k]) and sample q_m every `step` (the end included,
+    the start only with `first_sample`), the disk of radius max(D_M̂(q_m) − shrink, 0) is
+    OR-ed into row k of the (K, C) mask `covered` (zeros when None) and returned. With
+    `max_length` (K,), path k ends after that length (the travel budget).
+    """
+    a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 2:
+        raise GeometryError(f"paths: starts {a.shape} and ends {b.shape} must both be (K, 2)")
+    if not (np.isfinite(step) and step > 0):
+        raise GeometryError(f"step: must be positive, got {step!r}")
+    out = (np.zeros((len(a), len(cells)), dtype=bool) if covered is None
+           else covered.copy())
+    if len(a) == 0 or len(cells) == 0:
+        return out
+    full = np.hypot(*(b - a).T)
+    length = full if max_length is None else np.minimum(full, np.maximum(max_length, 0.0))
+    n = max(int(np.ceil(length.max() / step)), 1)
+    safe_len = np.where(full > 0, full, 1.0)
+    for m in range(0 if first_sample else 1, n + 1):
+        t = np.minimum(m * step, length) / safe_len
+        q = a + t[:, None] * (b - a)                                      # (K, 2)
+        r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K,)
+        d2 = ((cells[None, :, 0] - q[:, 0, None]) ** 2
+              + (cells[None, :, 1] - q[:, 1, None]) ** 2)                  # (K, C)
+        out |= d2 <= (r * r)[:, None]
+    return out
+
+
+def lookahead_points(plate: Plate, clearance: float, spacing: float) -> FloatArray:
+    """Lattice of second goals: points of M̂ at least `clearance` from its edges, on a
+    square lattice through the centre of M̂ (so that the mid-lines are on it)."""
+    x0, y0, x1, y1 = plate.bounds
+    cx, cy = plate.corners.mean(axis=0)
+    xs = cx + spacing * np.arange(-np.floor((cx - x0) / spacing), np.floor((x1 - cx) / spacing) + 1)
+    ys = cy + spacing * np.arange(-np.floor((cy - y0) / spacing), np.floor((y1 - cy) / spacing) + 1)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    return pts[plate.contains(pts, margin=clearance)]
+
+
+def _mean_distance_left(cells: GainCells, covered: BoolArray, ends: FloatArray) -> FloatArray:
+    """D_go: area-weighted mean distance from each path end to the area it leaves unlabelled."""
+    left = np.where(covered, 0.0, cells.area[None, :])                   # (P, C)
+    dist = np.hypot(cells.xy[None, :, 0] - ends[:, 0, None],
+                    cells.xy[None, :, 1] - ends[:, 1, None])
+    total = left.sum(axis=1)
+    return np.where(total > 0, (left * dist).sum(axis=1) / np.maximum(total, 1e-12), 0.0)
+
+
+def ambiguous_axes(plate: Plate, s: FloatArray, tolerance: float) -> FloatArray:
+    """Unit normals (A, 2) of the pairs of opposite sides of M̂ that the sensor sits midway
+    between (|d_a − d_b| < tolerance). One echo cannot tell which of the two sent it: the
+    side that was never heard only hugs the known region, and the grid is symmetric about
+    the sensor, so neither the estimate nor the gain can choose until the sensor moves
+    across the pair (then the first echo grows on one side and shrinks on the other)."""
+    r, theta = plate.lines
+    d = r - (np.cos(theta) * s[0] + np.sin(theta) * s[1])
+    n = np.column_stack([np.cos(theta), np.sin(theta)])
+    pairs = np.array([[0, 2], [1, 3]])
+    ok = np.abs(d[pairs[:, 0]] - d[pairs[:, 1]]) < tolerance
+    return n[pairs[ok, 0]]
+
+
+def side_support(plate: Plate, echoes: FloatArray, tolerance: float) -> NDArray[np.int64]:
+    """How many mapped echoes each side of M̂ explains: |D_k(q_i) − d_i| < tolerance, with
+    D_k(q) = r_k − n_k·q the distance from q to side k (the disk of echo i touches side k)."""
+    e = np.asarray(echoes, dtype=float).reshape(-1, 3)
+    r, theta = plate.lines
+    dist = r[None, :] - (e[:, :1] * np.cos(theta)[None, :] + e[:, 1:2] * np.sin(theta)[None, :])
+    return np.count_nonzero(np.abs(dist - e[:, 2:3]) < tolerance, axis=0)
+
+
+def _with_sides(plate: Plate, r: FloatArray) -> Plate:
+    """M̂ with its side offsets replaced by `r` (same angles); M̂ itself when nothing
+    moved or the lines bound no rectangle."""
+    r_now, theta = plate.lines
+    if np.allclose(r, r_now):
+        return plate
+    try:
+        return Plate.from_lines(r, theta)
+    except GeometryError:
+        return plate
+
+
+def _angle(u: FloatArray, v: FloatArray) -> FloatArray:
+    """Unsigned angle between direction vectors (broadcast); 0 where one is zero."""
+    cross = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    dot = u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+    return np.abs(np.arctan2(cross, dot))
+
+
+@dataclass
+class PathGainStrategy:
+    """Expected union coverage along a two-goal path per metre (module docstring)."""
+
+    alpha: float = 0.7                 # α of the thesis utility in the fallbacks
+    step: float = 0.04                 # Δ' between gain samples along a path [m]
+    shrink: float = 0.04               # ε [m]
+    pool: int = 3                      # cells per block side for the union test
+    base_length: float = 0.10          # L_0 [m]
+    turn_penalty: float = 0.02         # κ [m/rad]
+    hysteresis: float = 0.05           # η
+    hysteresis_radius: float = 0.06    # [m]
+    top_k: int = 8
+    lattice_spacing: float = 0.10      # [m]
+    lattice_clearance: float = 0.15    # ρ_2 [m]
+    horizon: float = 1.0               # longest second segment [m]
+    max_candidates: int = 120          # candidates scored (evenly thinned beyond that)
+    cost_to_go: float = 0.6            # μ: weight of D_go in the cost of a path
+    memory: float = 0.6                # travel [m] during which M̂'s sides are remembered
+    resolve_tolerance: float = 0.04    # [m] sensor "midway" between two opposite sides
+    resolve_depth: float = 0.5         # weight of the depth D_M̂(g) while resolving
+    resolve_turn: float = 0.1          # [m/rad] keep the heading while resolving
+    resolve_limit: float = 0.6         # travel [m] after which ambiguity is no longer resolved
+    resolve_square: float = 0.05       # [m] M̂ counts as a square below this side difference
+    resolve_span: float = 0.10         # [m] a pair is settled once the sensor moved this across
+    opening: float = 0.25              # travel [m] before two pairs are resolved along one axis
+    resolve_replan: float = 0.06       # [m] replan this soon after a resolving move
+    heard_count: int = 3               # echoes a side of M̂ must explain to count as heard
+    heard_tolerance: float = 0.02      # [m] an echo explains a side within this
+    optimism: float = 0.4              # [m] unheard sides pushed out for the gain, during memory
+    name: str = "pathgain"
+    multi_step: bool = True
+    _last_sensor: FloatArray | None = field(default=None, repr=False)
+    _last_goal: FloatArray | None = field(default=None, repr=False)
+    _heading: FloatArray | None = field(default=None, repr=False)
+    _placement: FloatArray | None = field(default=None, repr=False)
+    _travelled: float = field(default=0.0, repr=False)
+    _seen: list[FloatArray] = field(default_factory=list, repr=False)
+    _sides: list[tuple[FloatArray, FloatArray]] = field(default_factory=list, repr=False)
+    replan_step: float | None = field(default=None, repr=False)   # read by the loop
+
+    def scores(self, context: PlanningContext) -> FloatArray:
+        """J of every candidate (max over its second goals); needs context.plate_estimate."""
+        plate = context.plate_estimate
+        if plate is None:
+            raise GeometryError("pathgain: no plate estimate yet")
+        s = np.asarray(context.sensor_xy, dtype=float)
+        cand = np.asarray(context.candidates, dtype=float)
+        cells = gain_cells(context.probability, context.spec, plate, self.pool)
+        n = len(cand)
+        len1 = np.hypot(*(cand - s).T)
+        turn0 = np.zeros(n)
+        if self._heading is not None:
+            turn0 = _angle(self._heading[None, :], cand - s)
+        cost1 = len1 + self.turn_penalty * turn0 + self.base_length
+        one = np.repeat(s[None, :], n, axis=0)
+        first = swept_cells(cells.xy, one, cand, plate, self.step, self.shrink)   # (N, C)
+        gain1 = first.astype(float) @ cells.area
+        go1 = (self.cost_to_go * _mean_distance_left(cells, first, cand)
+               if self.cost_to_go > 0.0 else 0.0)
+        score = gain1 / (cost1 + go1)
+        lattice = lookahead_points(plate, self.lattice_clearance, self.lattice_spacing)
+        if len(lattice) and self.top_k > 0 and n > 0:
+            top = np.argsort(-score, kind="stable")[:self.top_k]
+            g1 = cand[top]                                                   # (K, 2)
+            seg = lattice[None, :, :] - g1[:, None, :]                       # (K, G, 2)
+            len2 = np.hypot(seg[..., 0], seg[..., 1])
+            ok = (len2 <= self.horizon) & (len2 > self.step)
+            kk, gg = np.nonzero(ok)
+            if kk.size:
+                starts, ends = g1[kk], lattice[gg]
+                turn1 = _angle((g1 - s)[kk], ends - starts)
+                both = swept_cells(cells.xy, starts, ends, plate, self.step, self.shrink,
+                                   covered=first[top][kk])
+                gain2 = both.astype(float) @ cells.area
+                cost2 = (cost1[top][kk] + len2[kk, gg] + self.turn_penalty * turn1)
+                if self.cost_to_go > 0.0:
+                    cost2 = cost2 + self.cost_to_go * _mean_distance_left(cells, both, ends)
+                best = np.full(len(top), -np.inf)
+                np.maximum.at(best, kk, gain2 / cost2)
+                score[top] = np.maximum(score[top], best)
+        if self._last_goal is not None:
+            near = np.hypot(*(cand - self._last_goal).T) <= self.hysteresis_radius
+            score = np.where(near, score * (1.0 + self.hysteresis), score)
+        return score
+
+    def remembered(self, plate: Plate) -> Plate:
+        """M̂ for the gain: during the first `memory` of travel, every side pushed out to the
+        farthest position a parallel side (within 3°) had in the estimates of the earlier
+        gain replans (those of the resolving moves are not stored)."""
+        if self._travelled >= self.memory:
+            return plate
+        r, theta = plate.lines
+        self._sides.append((r.copy(), theta.copy()))
+        out = r.copy()
+        for r_old, t_old in self._sides:
+            gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - t_old[None, :]))))
+            far = np.where(gap < np.deg2rad(3.0), r_old[None, :], -np.inf).max(axis=1)
+            out = np.maximum(out, far)
+        return _with_sides(plate, out)
+
+    def optimistic(self, plate: Plate, echoes: FloatArray | None) -> Plate:
+        """M̂ for the gain: during the first `memory` of travel, every side that fewer than
+        `heard_count` mapped echoes explain (`side_support`) pushed out by `optimism`. An
+        unheard side only hugs the known region (the estimate has nothing beyond it), so
+        the plate may well go on there; a side that many echoes touch is where it ends."""
+        if self._travelled >= self.memory or echoes is None or self.optimism <= 0.0:
+            return plate
+        unheard = side_support(plate, echoes, self.heard_tolerance) < self.heard_count
+        return _with_sides(plate, plate.lines[0] + self.optimism * unheard)
+
+    def ambiguous(self, plate: Plate, s: FloatArray) -> FloatArray:
+        """Normals (A, 2) of the pairs still to resolve: `ambiguous_axes`, during the first
+        `resolve_limit` of travel; unless M̂ is a square, only the pairs across which the
+        sensor (at its replans) has moved less than `resolve_span`."""
+        if self._travelled >= self.resolve_limit:
+            return np.zeros((0, 2))
+        axes = ambiguous_axes(plate, s, self.resolve_tolerance)
+        r, _ = plate.lines
+        if len(axes) and abs((r[0] + r[2]) - (r[1] + r[3])) >= self.resolve_square:
+            proj = np.asarray(self._seen) @ axes.T                           # (T, A)
+            axes = axes[np.ptp(proj, axis=0) < self.resolve_span]
+        return axes
+
+    def across(self, moves: FloatArray, axes: FloatArray) -> FloatArray:
+        """How far each move (N, 2) goes across the ambiguous pairs (A, 2): across every
+        pair at once (min) during the `opening` or for one pair; later, with two pairs,
+        along one axis (max − min)."""
+        proj = np.abs(moves @ axes.T)                                        # (N, A)
+        if len(axes) > 1 and self._travelled >= self.opening:
+            return proj.max(axis=1) - proj.min(axis=1)
+        return proj.min(axis=1)
+
+    def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
+        """Index of the next goal: thesis utility without M̂ before the first estimate, the
+        resolving move while the sensor is midway between opposite sides, else argmax J
+        (the thesis utility with M̂ when no path is expected to gain anything)."""
+        s = np.asarray(context.sensor_xy, dtype=float)
+        if self._placement is None and context.heading is not None:
+            self._placement = np.array([np.cos(context.heading), np.sin(context.heading)])
+            self._heading = self._placement
+        if self._last_sensor is not None:
+            move = s - self._last_sensor
+            self._travelled += float(np.hypot(*move))
+            if np.hypot(*move) > 1e-3:
+                self._heading = move
+        self._last_sensor = s.copy()
+        self._seen.append(s.copy())
+        plate = context.plate_estimate
+        axes = np.zeros((0, 2)) if plate is None else self.ambiguous(plate, s)
+        # a move along one axis settles the pair within a few measurements: replan soon
+        self.replan_step = (self.resolve_replan if len(axes) and self._travelled >= self.opening
+                            else None)
+        if plate is None:
+            k = argmax_random_tie(utilities(context, None, self.alpha), rng)
+        elif len(axes):
+            across = self.across(np.asarray(context.candidates, dtype=float) - s, axes)
+            depth = plate.signed_distance(context.candidates)
+            turn = (np.zeros(len(depth)) if self._placement is None
+                    else _angle(self._placement[None, :], context.candidates - s))
+            k = argmax_random_tie(across + self.resolve_depth * depth - self.resolve_turn * turn,
+                                  rng)
+        else:
+            cand = context.candidates
+            idx = np.arange(len(cand))
+            if len(cand) > self.max_candidates:
+                idx = np.linspace(0, len(cand) - 1, self.max_candidates).round().astype(int)
+                idx = np.unique(idx)
+            sub = PlanningContext(cand[idx], s, context.probability, context.spec,
+                                  self.optimistic(self.remembered(plate), context.echoes),
+                                  context.plate_true)
+            score = self.scores(sub)
+            if not np.any(score > 0):
+                k = argmax_random_tie(utilities(context, context.plate_estimate, self.alpha),
+                                      rng)
+            else:
+                k = int(idx[argmax_random_tie(score, rng)])
+        self._last_goal = np.asarray(context.candidates[k], dtype=float).copy()
+        return k
+
+
+STRATEGIES["pathgain"] = PathGainStrategy

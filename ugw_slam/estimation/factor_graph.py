@@ -1,0 +1,268 @@
+"""Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses, one rectangle landmark and the
+run's odometry bias.
+
+Variables: x_i (Pose2) per measurement, one landmark m = (θ0, r0, r1, r2, r3) (Vector5):
+edge k is the line (r_k, θ0 + kπ/2) with outward normal (DESIGN.md), and the odometry bias
+β = (scale s, heading drift ω [rad/m]) (Vector2, odometry_model.py).
+
+Why one rectangle landmark rather than four free (r, θ) lines: the plate model of the method
+is a rectangle (eq. 3.5, θ0 and four offsets), so five parameters carry exactly its degrees of
+freedom; perpendicularity holds by construction instead of through four extra soft
+constraint factors that would be nearly rigid and badly conditioned; the landmark is the
+same (θ0, r) the beamforming estimate hands over; and each echo factor stays binary
+(pose, landmark) with a 1×5 Jacobian — fewer Python factors, fewer keys per clique.
+
+Factors:
+- PriorFactorPose2 on the first pose (the known start ∘ first increment) and on any pose
+  with an external (AR-tag / tracker) measurement;
+- for every odometry increment a biased odometry CustomFactor on (x_{i−1}, x_i, β)
+  (factors.py), diagonal std of the random part from `odometry_sigmas`, and one prior
+  N(0, diag(bias_scale_sigma, bias_heading_sigma_deg_per_m)²) on β; with
+  backend.odometry_bias false, BetweenFactorPose2 instead. A crawler's odometry error is
+  mostly a per-run bias; independent per-step factors cannot represent it (they needed a
+  10× inflated heading std), while with β the heading drift is estimated once the echoes
+  fix the trajectory relative to the plate, and with it the world-frame rotation of
+  trajectory and plate, which only the anchored start and the odometry observe;
+- PriorFactorVector on m from the rectangle estimate passed to `initialize_plate` (once);
+- echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust noise
+  (backend.robust_kernel: Cauchy by default, whose influence falls off for large residuals,
+  so outliers inside the gate barely move the estimate; Huber's stays constant). The echo
+  std backend.echo_range_sigma is 3 mm, ~10× the pursuit detector's first-echo error (~0.3
+  mm, README) to cover the crosstalk-shaped echoes near corners: weighted as 1 cm, the
+  odometry scale bias, which only the echoes observe, came out 2 % off (slam_accuracy seed
+  11: −5.5 % for a true −3.3 %; ATE 2.3 cm, corners 3.3 cm; 0.9 and 1.4 cm with 3 mm). The
+  EKF has its own, larger std (backend.ekf_echo_range_sigma, 1 cm): with 3 mm one EKF run
+  left the plate.
+  Association: the first echo to the nearest edge under the current estimate — unless it is
+  longer than that prediction by more than missed_echo_gate and another edge predicts it
+  within missed_echo_gate (the nearest echo was missed, e.g. two equally far edges
+  cancelling: such an echo dragged a weakly known edge 20 cm out) — further echoes
+  (backend.further_echoes, on by default; the loop passes the second echo, the second edge
+  within 3 mm in 88 % of simulated records) to the edge with the closest prediction, within
+  further_echo_gate (2 cm: second-order ghosts lie farther than the second edge but often
+  within a wide gate of some edge). The second echo pins the second coordinate of each pose
+  in the plate frame; the plate's world heading θ0 stays observed only through the odometry
+  from the anchored start (marginal σ(θ0) 0.40°, 0.44° with the first echo alone, seed 16),
+  but twice the echoes outweigh the outliers that pass the gate: over 20 explorations with
+  10 % outliers the worst corner error fell from 3.6 to 1.9 cm. All echoes are gated per edge by
+  |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal (cheap: the
+  landmark is in the root clique). Echoes that arrive before the landmark exists are kept and
+  attached at initialisation; edges fewer than `seen_edge_echoes` of them support get the weak
+  prior `unseen_edge_sigma` (the beamforming estimate knows little about unexplored edges),
+  so their gate is wide until echoes pin them down.
+
+Each `update()` receives a fresh graph and only the new values (DESIGN.md, iSAM2 note).
+The landmark sits in every clique of the Bayes tree, so relinearising it re-eliminates the
+whole tree; the echo residual is linear in r_k, so only θ0 has a relinearisation threshold
+(`relinearize_plate_theta_deg`). The bias is in every odometry factor, so it sits in the root
+clique too; the odometry residual is linear in ω and nearly so in s (BIAS_RELINEARIZE_SCALE).
+Gauge: only the start prior and the odometry fix the global frame; echoes fix poses relative
+to the plate, so a common rotation of trajectory and plate is observed only through the
+odometry from the anchored start (better with β, see above) — or give AR-tag poses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gtsam
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ugw_slam.core.config import BackendConfig, Config
+from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.estimation.base import (
+    FloatArray,
+    as_external_pose,
+    as_increment,
+    as_offset,
+    odometry_sigmas,
+)
+from ugw_slam.estimation.echo_model import (
+    as_echoes,
+    as_pose,
+    associate,
+    compose,
+    plate_prior_sigmas,
+    rectangle_params,
+    rectangle_plate,
+    seen_edges,
+)
+from ugw_slam.estimation.factors import biased_odometry_factor, echo_range_factor
+from ugw_slam.estimation.odometry_model import correct_increment
+
+PLATE_KEY = gtsam.symbol("l", 0)
+BIAS_KEY = gtsam.symbol("b", 0)
+#: iSAM2 relinearisation threshold of the odometry scale bias; the heading drift enters the
+#: odometry residual linearly and is never relinearised (each relinearisation of the bias
+#: relinearises every odometry factor)
+BIAS_RELINEARIZE_SCALE = 0.01
+
+
+def pose_key(i: int) -> int:
+    return gtsam.symbol("x", i)
+
+
+def _pose2(p: FloatArray) -> gtsam.Pose2:
+    return gtsam.Pose2(float(p[0]), float(p[1]), float(p[2]))
+
+
+def _array(p: gtsam.Pose2) -> FloatArray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+class FactorGraphBackend:
+    """iSAM2 smoother; `poses()` are the smoothed x_1..t, `plate()` the landmark estimate."""
+
+    name = "factor-graph"
+
+    def __init__(self, config: BackendConfig, sensor_offset: ArrayLike = (0.0, 0.0),
+                 initial_pose: ArrayLike = (0.0, 0.0, 0.0), robust: bool = True) -> None:
+        self.config = config
+        self.offset = as_offset(sensor_offset)
+        self._start = as_pose(initial_pose, "initial_pose")
+        params = gtsam.ISAM2Params()
+        # The echo residual is linear in r_k, so only θ0 of the landmark ever needs
+        # relinearising; relinearising the landmark re-eliminates every clique (it is in all).
+        thresholds = gtsam.ISAM2ThresholdMap()
+        thresholds.insert(("x", np.full(3, config.relinearize_threshold)))
+        thresholds.insert(("l", np.array([math.radians(config.relinearize_plate_theta_deg)]
+                                         + [1e9] * 4)))
+        thresholds.insert(("b", np.array([BIAS_RELINEARIZE_SCALE, 1e9])))
+        params.setRelinearizeThreshold(thresholds)
+        params.relinearizeSkip = config.relinearize_skip
+        self._isam = gtsam.ISAM2(params)
+        base = gtsam.noiseModel.Isotropic.Sigma(1, config.echo_range_sigma)
+        kernel = (gtsam.noiseModel.mEstimator.Huber if config.robust_kernel == "huber"
+                  else gtsam.noiseModel.mEstimator.Cauchy)
+        self._echo_noise = (gtsam.noiseModel.Robust.Create(kernel.Create(config.huber_k), base)
+                            if robust else base)
+        self._initial_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.initial_pose_sigma, config.initial_pose_sigma,
+             math.radians(config.initial_yaw_sigma_deg)]))
+        self._external_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.external_pose_sigma, config.external_pose_sigma,
+             math.radians(config.external_yaw_sigma_deg)]))
+        self._bias_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [config.bias_scale_sigma, math.radians(config.bias_heading_sigma_deg_per_m)]))
+        self._n = 0
+        self._pending: list[tuple[int, FloatArray]] = []
+        self._has_plate = False
+        self._poses_cache: FloatArray | None = None
+        self.echoes_used = 0
+        self.echoes_rejected = 0
+
+    @classmethod
+    def from_config(cls, config: Config, initial_pose: ArrayLike = (0.0, 0.0, 0.0),
+                    robust: bool = True) -> FactorGraphBackend:
+        """Backend section for the noise, robot section for the sensor offset."""
+        return cls(config.backend, (config.robot.sensor_offset_x, config.robot.sensor_offset_y),
+                   initial_pose, robust)
+
+    # -- measurements ---------------------------------------------------------------
+    def add(self, odometry_increment: ArrayLike, echo_m: float | ArrayLike | None,
+            external_pose: ArrayLike | None = None) -> None:
+        u = as_increment(odometry_increment)
+        echoes = as_echoes(echo_m)
+        ext = as_external_pose(external_pose)
+        i, key = self._n, pose_key(self._n)
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        bias = self.odometry_bias()
+        guess = compose(self.current_pose(), u if bias is None else correct_increment(u, bias))
+        if i == 0:
+            graph.add(gtsam.PriorFactorPose2(key, _pose2(guess), self._initial_noise))
+            if self.config.odometry_bias:
+                graph.add(gtsam.PriorFactorVector(BIAS_KEY, np.zeros(2), self._bias_noise))
+                values.insert(BIAS_KEY, np.zeros(2))
+        else:
+            noise = gtsam.noiseModel.Diagonal.Sigmas(odometry_sigmas(u, self.config))
+            if self.config.odometry_bias:
+                graph.add(biased_odometry_factor(pose_key(i - 1), key, BIAS_KEY, u, noise))
+            else:
+                graph.add(gtsam.BetweenFactorPose2(pose_key(i - 1), key, _pose2(u), noise))
+        if ext is not None:
+            graph.add(gtsam.PriorFactorPose2(key, _pose2(ext), self._external_noise))
+            guess = ext
+        if self._has_plate and len(echoes):
+            self._add_echo_factors(graph, i, guess, self._plate_params(), echoes,
+                                   self._edge_gates())
+        elif len(echoes):
+            self._pending.append((i, echoes))
+        values.insert(key, _pose2(guess))
+        self._isam.update(graph, values)
+        self._n += 1
+        self._poses_cache = None
+
+    def initialize_plate(self, plate: Plate) -> None:
+        """Insert the landmark with a prior at `plate` (a rectangle) and attach the stored
+        echoes. Only the first call counts: later rectangle estimates are built from the
+        backend's own poses and would count the same echoes twice."""
+        if self._has_plate:
+            return
+        m0 = rectangle_params(plate)
+        cfg = self.config
+        poses = self.poses()
+        index = [i for i, _ in self._pending]
+        seen = seen_edges(sensor_position(poses[index], self.offset).reshape(-1, 2),
+                          [e[0] for _, e in self._pending], m0, cfg.echo_gate,
+                          cfg.seen_edge_echoes)
+        sigmas = plate_prior_sigmas(seen, cfg.plate_prior_theta_sigma_deg,
+                                    cfg.plate_prior_sigma, cfg.unseen_edge_sigma)
+        graph = gtsam.NonlinearFactorGraph()
+        graph.add(gtsam.PriorFactorVector(PLATE_KEY, m0,
+                                          gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        gates = cfg.echo_gate + cfg.gate_sigmas * sigmas[1:]
+        for i, echoes in self._pending:
+            self._add_echo_factors(graph, i, poses[i], m0, echoes, gates)
+        self._pending = []
+        values = gtsam.Values()
+        values.insert(PLATE_KEY, m0)
+        self._isam.update(graph, values)
+        self._isam.update()  # a second Gauss-Newton step after the large correction
+        self._has_plate = True
+        self._poses_cache = None
+
+    def _edge_gates(self) -> FloatArray:
+        """echo_gate + gate_sigmas·σ(r_k) from the landmark marginal."""
+        var = np.diag(self._isam.marginalCovariance(PLATE_KEY))[1:]
+        return self.config.echo_gate + self.config.gate_sigmas * np.sqrt(var)
+
+    def _add_echo_factors(self, graph: gtsam.NonlinearFactorGraph, i: int, pose: FloatArray,
+                          m: FloatArray, echoes: FloatArray, gates: FloatArray) -> None:
+        cfg = self.config
+        pairs = associate(sensor_position(pose, self.offset), m, echoes, gates,
+                          cfg.further_echoes, cfg.missed_echo_gate, cfg.further_echo_gate)
+        for edge, d in pairs:
+            graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
+                                        self._echo_noise))
+        self.echoes_used += len(pairs)
+        self.echoes_rejected += len(echoes) - len(pairs)
+
+    # -- estimates ------------------------------------------------------------------
+    def poses(self) -> FloatArray:
+        if self._poses_cache is None:
+            if self._n == 0:
+                self._poses_cache = np.zeros((0, 3))
+            else:
+                self._poses_cache = np.asarray(
+                    gtsam.utilities.extractPose2(self._isam.calculateEstimate()), dtype=float)
+        return self._poses_cache.copy()
+
+    def current_pose(self) -> FloatArray:
+        if self._n == 0:
+            return self._start.copy()
+        return _array(self._isam.calculateEstimatePose2(pose_key(self._n - 1)))
+
+    def odometry_bias(self) -> FloatArray | None:
+        """Estimated odometry bias (scale [-], heading drift [rad/m]); None when not modelled
+        (backend.odometry_bias false) or before the first measurement."""
+        if not (self.config.odometry_bias and self._n):
+            return None
+        return np.asarray(self._isam.calculateEstimateVector(BIAS_KEY), dtype=float)
+
+    def _plate_params(self) -> FloatArray:
+        return np.asarray(self._isam.calculateEstimateVector(PLATE_KEY), dtype=float)
+
+    def plate(self) -> Plate | None:
+        return rectangle_plate(self._plate_params()) if self._has_plate else None
