@@ -13,18 +13,19 @@ import time
 
 import numpy as np
 
-from explorer.engine.loop import ExplorationRun
 from explorer.planning.frontiers import extract_frontiers
 from explorer.planning.motion import plan_path
 from explorer.planning.strategies import PlanningContext
+from explorer.sim.run import build
 from ugw_slam.core.config import Config
 
 
 def main(repeats: int = 50) -> None:
     config = Config().replace(**{"explorer.max_distance": 2.0})
-    run = ExplorationRun(config, None, None)
-    run.run(progress=False)
-    mapper, spec, ex = run.mapper, run.spec, config.explorer
+    run = build(config)
+    run.explorer.run()
+    mapper, spec, ex = run.maps.mapper, run.maps.spec, config.explorer
+    planner, sensor = run.planner, run.localizer.sensor_xy
     plate = mapper.estimate().plate
     rng = np.random.default_rng(0)
 
@@ -32,9 +33,8 @@ def main(repeats: int = 50) -> None:
         probability = mapper.grid.probability          # recomputed, as after an update
         fr = extract_frontiers(mapper.in_plate, mapper.radius, spec, ex.rho,
                                ~mapper.in_plate & (probability <= ex.outside_threshold))
-        ctx = PlanningContext(fr.xy[fr.valid], run.sensor_est, probability, spec, plate,
-                              run.plate)
-        k = run.strategy.choose(ctx, rng)
+        ctx = PlanningContext(fr.xy[fr.valid], sensor, probability, spec, plate)
+        k = planner.strategy.choose(ctx, rng)
         return fr.n_valid, ctx.candidates[k]
 
     def timed(fn) -> float:
@@ -46,12 +46,12 @@ def main(repeats: int = 50) -> None:
         return 1e3 * float(np.median(times))
 
     n_valid, goal = replan()
-    safe = run.safe()
+    safe = planner.safe(sensor)
     out = {
         "replan_ms": round(timed(replan), 3),
         "valid_frontiers": n_valid,
-        "path_ms": round(timed(lambda: plan_path(safe, spec, run.sensor_est, goal,
-                                                 tail=run.margin + 3 * spec.cell)), 3),
+        "path_ms": round(timed(lambda: plan_path(safe, spec, sensor, goal,
+                                                 tail=planner.margin + 3 * spec.cell)), 3),
     }
     print(json.dumps(out))
 

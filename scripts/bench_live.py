@@ -24,8 +24,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from explorer.engine.loop import run_exploration  # noqa: E402
 from explorer.live import LiveRun  # noqa: E402
+from explorer.sim.run import run_exploration  # noqa: E402
 from ugw_slam.core.config import Config  # noqa: E402
 
 

@@ -3,7 +3,8 @@
 Random sensor positions on the default 1.7 × 1.0 m plate, at least --margin from every edge;
 the simulator's defaults: noise 20 dB below the strongest echo's peak, second-order echoes
 and crosstalk on, S0 at 20 % of A0. Prints one JSON line per detector:
-{"detector", "default", "median_abs_error_m", "share_within_3cm", "share_no_echo", ...}.
+{"detector", "default", "median_abs_error_m", "share_within_3cm", "share_no_echo", ...}
+(`ugw_slam.evaluation.echo_accuracy.detector_accuracy`).
 
     python scripts/echo_accuracy.py --positions 500 --seed 0 [--fs 500e3]
     python scripts/echo_accuracy.py --set simulation.velocity_scale=1.03   # model mismatch
@@ -16,39 +17,8 @@ import json
 import sys
 import tomllib
 
-import numpy as np
-
 from ugw_slam.core.config import Config
-from ugw_slam.sensing.pipeline import DETECTORS, SensingPipeline
-from ugw_slam.simulation.simulator import PulseEchoSimulator
-
-
-def accuracy(config: Config, positions: int, seed: int, margin: float = 0.15) -> list[dict]:
-    """Per-detector error statistics of d* against the true nearest-edge distance."""
-    rng = np.random.default_rng(seed)
-    sim = PulseEchoSimulator.from_config(config)
-    w, h = config.plate.width, config.plate.height
-    local = np.column_stack([rng.uniform(margin, w - margin, positions),
-                             rng.uniform(margin, h - margin, positions)])
-    a = np.deg2rad(config.plate.angle_deg)
-    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    world = local @ rot.T + np.array([config.plate.x0, config.plate.y0])
-    signals = [sim.measure(p, rng) for p in world]
-    truth = np.array([sim.nearest_edge_distance(p) for p in world])
-    rows = []
-    for name in DETECTORS:
-        pipe = SensingPipeline.from_config(config, detector=name)
-        est = np.array([np.nan if (d := pipe.process(z).first_echo) is None else d
-                        for z in signals])
-        err = np.abs(est - truth)
-        err_or_inf = np.where(np.isnan(err), np.inf, err)
-        rows.append({"detector": name, "default": name == config.sensing.detector,
-                     "median_abs_error_m": float(np.median(err_or_inf)),
-                     "share_within_3cm": float(np.mean(err_or_inf <= 0.03)),
-                     "share_no_echo": float(np.mean(np.isnan(est))),
-                     "positions": positions, "seed": seed,
-                     "sampling_rate": config.signal.sampling_rate})
-    return rows
+from ugw_slam.evaluation.echo_accuracy import detector_accuracy
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.set:
         key, _, value = item.partition("=")
         config = config.replace(**{key: tomllib.loads(f"v = {value}")["v"]})
-    for row in accuracy(config, args.positions, args.seed, args.margin):
+    for row in detector_accuracy(config, args.positions, args.seed, args.margin):
         print(json.dumps(row))
     return 0
 

@@ -1,6 +1,6 @@
 """Rectangle-estimate accuracy on two lawn-mower paths with simulated echoes.
 
-Signals come from the sensing issue's PulseEchoSimulator (second-order echoes, S0, noise,
+Signals come from the PulseEchoSimulator (second-order echoes, S0, noise,
 crosstalk as configured) and go through SensingPipeline; the PlateMapper (occupancy grid
 and mask F by default) estimates the plate. Sensor positions stay ≥ 20 cm from the edges.
 Prints one JSON line per plate:

@@ -15,8 +15,8 @@ import json
 
 import numpy as np
 
-from explorer.engine.loop import run_exploration
 from explorer.experiments.metrics import distance_to_coverage
+from explorer.sim.run import run_exploration
 from ugw_slam.core.config import Config
 
 

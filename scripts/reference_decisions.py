@@ -95,7 +95,14 @@ def differences(before: Any, after: Any, where: str = "") -> list[str]:
             if diff:
                 return diff
         return []
-    return [] if before == after else [f"{where}: {before!r} -> {after!r}"]
+    if before == after:
+        return []
+    if isinstance(before, str) and isinstance(after, str):
+        k = next((i for i, (a, b) in enumerate(zip(before, after, strict=False)) if a != b),
+                 min(len(before), len(after)))
+        return [f"{where}: texts differ from character {k}: {before[k:k + 40]!r} -> "
+                f"{after[k:k + 40]!r}"]
+    return [f"{where}: {before!r} -> {after!r}"]
 
 
 def main() -> int:

@@ -35,44 +35,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from ugw_slam.evaluation.echo_accuracy import OUTLIER_RANGE, OutlierPipeline
+
 BACKENDS = ("dead-reckoning", "factor-graph", "ekf")
-#: range [m] of the uniform first-echo outliers of `--outliers`
-OUTLIER_RANGE = (0.1, 1.5)
-
-
-class OutlierPipeline:
-    """The sensing pipeline with a share `rate` of its first echoes (where one was detected)
-    replaced by a uniform draw from OUTLIER_RANGE, and on its own draw the same share of the
-    second echoes (the further echo the backend hears with backend.further_echoes).
-    `replaced` counts the first echoes replaced."""
-
-    def __init__(self, pipeline, rate: float, rng: np.random.Generator) -> None:
-        self.pipeline, self.rate, self.rng = pipeline, rate, rng
-        self.replaced = 0
-
-    def _draw(self, echo: float) -> tuple[float, bool]:
-        if self.rng.random() < self.rate:
-            return float(self.rng.uniform(*OUTLIER_RANGE)), True
-        return echo, False
-
-    def process(self, signal):
-        obs = self.pipeline.process(signal)
-        if obs.first_echo is None:
-            return obs
-        first, hit = self._draw(obs.first_echo)
-        self.replaced += hit
-        further = obs.further_echoes
-        if further:
-            further = (self._draw(further[0])[0], *further[1:])
-        return dataclasses.replace(obs, first_echo=first, further_echoes=further)
-
-
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def one_run(job: tuple[str, int, float, float, float, tuple[tuple[str, object], ...]]) -> dict:
     """One exploration; the numbers of its result.json that the summary needs."""
-    from explorer.engine.loop import ExplorationRun
+    from explorer.sim.run import RawParts, build, result_of
     from ugw_slam.core.config import Config
     from ugw_slam.core.errors import UgwError
 
@@ -85,13 +56,17 @@ def one_run(job: tuple[str, int, float, float, float, tuple[tuple[str, object], 
     t0 = time.perf_counter()
     inf = float("inf")
     replaced = 0
+    injected: list[OutlierPipeline] = []
+
+    def with_outliers(raw: RawParts, world: object) -> RawParts:
+        injected.append(OutlierPipeline(raw.pipeline, outliers,
+                                        np.random.default_rng([seed, 0x0071])))
+        return dataclasses.replace(raw, pipeline=injected[-1])
+
     try:
-        run = ExplorationRun(cfg, None, None)
-        if outliers > 0:
-            run.pipeline = OutlierPipeline(run.pipeline, outliers,
-                                           np.random.default_rng([seed, 0x0071]))
-        data = run.run(False).to_json()
-        replaced = run.pipeline.replaced if outliers > 0 else 0
+        run = build(cfg, wrap=with_outliers if outliers > 0 else None)
+        data = result_of(run, run.explorer.run()).to_json()
+        replaced = injected[0].replaced if injected else 0
     except UgwError as exc:  # counted as a failed run (worst numbers), named in stopped_because
         data = {"coverage": 0.0, "min_edge_distance_m": -inf, "distance_m": 0.0,
                 "stopped_because": f"error: {exc}"}
@@ -152,7 +127,7 @@ def main() -> None:
                     help="share of records with a spurious echo (simulation.outlier_rate)")
     ap.add_argument("--outliers", type=float, default=0.0,
                     help="share of detected first (and, drawn apart, second) echoes "
-                         "replaced by uniform(0.1, 1.5) m")
+                         f"replaced by uniform{OUTLIER_RANGE} m")
     ap.add_argument("--backends", default=",".join(BACKENDS),
                     help="comma-separated subset of " + ", ".join(BACKENDS))
     ap.add_argument("--max-distance", type=float, default=30.0,

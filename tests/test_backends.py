@@ -11,9 +11,10 @@ import pytest
 from ugw_slam.core.config import BackendConfig, Config
 from ugw_slam.core.errors import ConfigError, GeometryError
 from ugw_slam.core.geometry import Plate
+from ugw_slam.core.se2 import between, compose
 from ugw_slam.estimation import BACKENDS, PoseBackend, make_backend
 from ugw_slam.estimation.base import odometry_sigmas, sensor_positions
-from ugw_slam.estimation.echo_model import associate, between, compose
+from ugw_slam.estimation.echo_model import associate
 
 
 def test_ground_truth_uses_external_poses_and_bridges_gaps() -> None:

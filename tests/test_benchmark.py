@@ -150,9 +150,9 @@ def test_bad_arguments():
 
 
 def test_cli_writes_the_table_with_the_oracle_row(tmp_path, monkeypatch, capsys):
-    import explorer.engine.loop
+    import explorer.sim.run
 
-    monkeypatch.setattr(explorer.engine.loop, "run_exploration", fake_run)
+    monkeypatch.setattr(explorer.sim.run, "run_exploration", fake_run)
     code = main(["benchmark", "--runs", "2", "--strategies", "proposed,prior", "--workers",
                  "1", "--no-progress", "--out", str(tmp_path)])
     assert code == 0

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from explorer.engine.loop import ExplorationRun
+from explorer.sim.run import build
 from ugw_slam.core.config import Config
 from ugw_slam.mapping.clearance import ClearanceGrid, gate_echoes, start_order
 from ugw_slam.mapping.grid import GridSpec
@@ -158,21 +158,18 @@ def test_gate_echoes_replays_the_loop_decisions() -> None:
     """The loop's own gate decisions over a run equal the offline replay over its inputs."""
     cfg = Config().replace(**{"plate.width": 0.8, "plate.height": 0.5,
                               "explorer.echo_gate": 0.0, "seed": 3})
-    run = ExplorationRun(cfg, None, None)
-    seen: list[tuple[np.ndarray, float | None, float | None]] = []
-    map_one = run._map
-
-    def recording_map(xy, obs, verdict, pose_index):  # type: ignore[no-untyped-def]
-        seen.append((xy.copy(), obs.first_echo, verdict.mapped))
-        map_one(xy, obs, verdict, pose_index)
-
-    run._map = recording_map  # type: ignore[method-assign]
-    run.run(progress=False)
-    xy = np.array([s[0] for s in seen])
-    replay = gate_echoes(run.spec, xy, [s[1] for s in seen], cfg.explorer.echo_gate,
-                         cfg.explorer.echo_tolerance, cfg.explorer.bootstrap_measurements)
-    assert replay == [s[2] for s in seen]
-    assert sum(s[1] is not None and s[2] is None for s in seen) >= 1  # the gate did act
+    run = build(cfg)
+    log = run.explorer.run()
+    maps = run.maps
+    # every measurement was mapped, in the order taken: the log's echoes are the ones the
+    # gate heard, the maps' observations hold them as it passed them
+    assert maps.mapper.count == len(maps.gated) == len(log.echo_m) > 0
+    heard, mapped = log.echo_m, [obs.first_echo for obs in maps.gated]
+    ex = cfg.explorer
+    replay = gate_echoes(maps.spec, np.array(maps.mapper.positions), heard, ex.echo_gate,
+                         ex.echo_tolerance, ex.bootstrap_measurements)
+    assert replay == mapped
+    assert sum(h is not None and m is None for h, m in zip(heard, mapped, strict=True)) >= 1
 
 
 def test_gate_echoes_checks_lengths() -> None:

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,13 +11,11 @@ from scipy.signal import find_peaks, peak_prominences
 
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
+from ugw_slam.evaluation.echo_accuracy import detector_accuracy
 from ugw_slam.sensing.detectors import ProminenceDetector, PursuitDetector, _percentile
 from ugw_slam.sensing.echo import Correlator
 from ugw_slam.sensing.pipeline import SensingPipeline
 from ugw_slam.simulation.simulator import PulseEchoSimulator
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from echo_accuracy import accuracy  # noqa: E402
 
 R = np.linspace(0.01, 2.0, 200)
 
@@ -109,7 +104,7 @@ def test_the_second_echo_is_the_second_nearest_edge() -> None:
 def test_default_detector_accuracy_small_sample(fs: float) -> None:
     """Done-means thresholds on a smaller sample: median ≤ 1 cm, ≥ 95 % within 3 cm."""
     cfg = Config().replace(**{"signal.sampling_rate": fs})
-    rows = {row["detector"]: row for row in accuracy(cfg, positions=80, seed=11)}
+    rows = {row["detector"]: row for row in detector_accuracy(cfg, positions=80, seed=11)}
     best = rows[cfg.sensing.detector]
     assert best["default"]
     assert best["median_abs_error_m"] <= 0.01
@@ -122,8 +117,8 @@ def test_default_detector_accuracy_small_sample(fs: float) -> None:
                                         "simulation.a0_weight": 0.8}])
 def test_default_detector_tolerates_model_mismatch(overrides: dict) -> None:
     """3 % velocity or 2× S0/A0 mismatch between truth and model: still ≥ 95 % within 3 cm."""
-    rows = {row["detector"]: row for row in accuracy(Config().replace(**overrides),
-                                                     positions=60, seed=5)}
+    rows = {row["detector"]: row
+            for row in detector_accuracy(Config().replace(**overrides), positions=60, seed=5)}
     assert rows["pursuit"]["median_abs_error_m"] <= 0.015
     assert rows["pursuit"]["share_within_3cm"] >= 0.95
 

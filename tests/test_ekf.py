@@ -10,8 +10,9 @@ import pytest
 from ugw_slam.core.config import BackendConfig
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
+from ugw_slam.core.se2 import compose
 from ugw_slam.estimation.dead_reckoning import DeadReckoningBackend
-from ugw_slam.estimation.echo_model import compose, rectangle_params, rectangle_plate
+from ugw_slam.estimation.echo_model import rectangle_params, rectangle_plate
 from ugw_slam.estimation.ekf import EKFBackend, pose_residual
 from ugw_slam.evaluation.trajectory import slam_errors
 from ugw_slam.simulation.drive import loop_drive, replay

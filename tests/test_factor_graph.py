@@ -185,7 +185,8 @@ def test_unexplored_edges_of_the_initial_rectangle_are_corrected(perturb: tuple)
     (an echo that much longer than its prediction is given to another edge that explains it,
     echo_model.associate) and the Cauchy kernel hardly pulls an edge 30 cm in: corner
     errors 28 and 33 cm on this drive; in the explorer the re-seeding from the beamforming
-    rectangle (explorer/engine/loop.py `_needs_reseed`) handles such a wrong seed."""
+    rectangle (ugw_slam/estimation/session.py `SlamSession._needs_reseed`) handles such a
+    wrong seed."""
     cfg = dataclasses.replace(CFG, robust_kernel="huber", missed_echo_gate=10.0,
                               odometry_bias=False)
     plate, drive = loop_drive(cfg, np.random.default_rng(0), outlier_rate=0.1)

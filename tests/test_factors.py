@@ -16,9 +16,8 @@ from gtsam.utils.numerical_derivative import (
 
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate, line_distance, sensor_position
+from ugw_slam.core.se2 import between, compose
 from ugw_slam.estimation.echo_model import (
-    between,
-    compose,
     echo_range,
     rectangle_params,
     rectangle_plate,

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from explorer.engine.loop import STOP_ACQUISITION, STOP_MAX_DISTANCE, ExplorationRun
+from explorer.engine.explorer import STOP_ACQUISITION, STOP_MAX_DISTANCE
 from explorer.engine.safeguard import (
     STOP_INCONSISTENT,
     STOP_SIGNAL_LOST,
@@ -18,11 +18,12 @@ from explorer.sim.faults import (
     SHORT_FACTOR,
     DaqFault,
     EchoFault,
+    FaultWrap,
     TagFault,
     configure,
     fault_rng,
-    inject,
 )
+from explorer.sim.run import build, result_of
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError, HardwareError
 from ugw_slam.sensing.observation import EchoObservation
@@ -45,6 +46,19 @@ class FixedPipeline:
 
     def process(self, signal):
         return self.obs
+
+
+class FixedTracker:
+    """A tracker that always reports the same sensor position and heading."""
+
+    def __init__(self, xy, heading=0.3):
+        self.xy, self.yaw = np.asarray(xy, dtype=float), heading
+
+    def sensor_xy(self):
+        return self.xy
+
+    def heading(self):
+        return self.yaw
 
 
 def _echo_fault(kind, rate=RATE, seed=0):
@@ -78,9 +92,10 @@ def test_injectors_are_seeded_per_run_and_per_scenario():
 
 def test_tag_noise_has_the_stated_std():
     truth = np.array([0.4, 0.3])
-    fault = TagFault(lambda: truth, "noise", 0.01, fault_rng(0, "tag_noise"))
-    err = np.array([fault() - truth for _ in range(N)])
+    fault = TagFault(FixedTracker(truth), "noise", 0.01, fault_rng(0, "tag_noise"))
+    err = np.array([fault.sensor_xy() - truth for _ in range(N)])
     assert fault.hits == N
+    assert fault.heading() == 0.3                       # the heading passes through
     np.testing.assert_allclose(err.std(axis=0), 0.01, rtol=0.1)
     np.testing.assert_allclose(err.mean(axis=0), 0.0, atol=0.001)
 
@@ -88,8 +103,8 @@ def test_tag_noise_has_the_stated_std():
 @pytest.mark.parametrize("kind", ["dropout", "jump"])
 def test_tag_dropouts_and_jumps_fire_at_their_rate(kind):
     truth = np.array([0.4, 0.3])
-    fault = TagFault(lambda: truth, kind, RATE, fault_rng(0, kind))
-    readings = np.array([fault() for _ in range(N)])
+    fault = TagFault(FixedTracker(truth), kind, RATE, fault_rng(0, kind))
+    readings = np.array([fault.sensor_xy() for _ in range(N)])
     if kind == "dropout":
         hit = np.isnan(readings).any(axis=1)
         assert np.isnan(readings[hit]).all()
@@ -182,60 +197,89 @@ def test_inconsistent_estimate_from_rejected_echoes_and_jumps():
     assert sg.stop_reason() == STOP_INCONSISTENT
 
 
+class JumpingTracker:
+    """The run's tracker, with every reading after the first `honest` ones moved by
+    `offset`."""
+
+    def __init__(self, tracker, honest, offset):
+        self.tracker, self.honest, self.offset = tracker, honest, np.asarray(offset)
+        self.readings = 0
+
+    def sensor_xy(self):
+        self.readings += 1
+        xy = self.tracker.sensor_xy()
+        return xy if self.readings <= self.honest else xy + self.offset
+
+    def heading(self):
+        return self.tracker.heading()
+
+
 def test_a_pose_jump_is_not_mapped():
-    run = ExplorationRun(Config().replace(**SMALL), None, None)
-    assert run.measure() == ""
-    before = run.mapper.probability.copy()
-    est = run.sensor_est.copy()
-    true_xy = run.robot.sensor_xy
-    run.tracked_sensor = lambda: true_xy + np.array([0.10, 0.0])
-    assert run.measure() == ""
-    assert run.safeguard.pose_jumps == 1
-    np.testing.assert_array_equal(run.sensor_est, est)
-    np.testing.assert_array_equal(run.mapper.probability, before)
-    assert len(run.trace["distance_m"]) == 2                 # the measurement is in the trace
+    def jump(raw, world):
+        raw.tracker = JumpingTracker(raw.tracker, 1, [0.10, 0.0])
+        return raw
+
+    run = build(Config().replace(**SMALL), wrap=jump)
+    assert run.explorer.measure() == ""
+    before = run.maps.mapper.probability.copy()
+    est = run.localizer.sensor_xy.copy()
+    np.testing.assert_array_equal(est, run.world.robot.sensor_xy)   # the honest reading
+    assert run.explorer.measure() == ""
+    assert run.localizer.tracker.readings == 2
+    assert run.explorer.safeguard.pose_jumps == 1
+    np.testing.assert_array_equal(run.localizer.sensor_xy, est)
+    np.testing.assert_array_equal(run.maps.mapper.probability, before)
+    assert run.maps.mapper.count == 1                                # not mapped
+    assert len(run.explorer.log.distance_m) == 2             # the measurement is in the trace
 
 
 def _faulty_run(name, strength, max_distance=0.4, seed=0, **overrides):
     cfg = configure(Config().replace(seed=seed, **SMALL, **overrides,
                                      **{"explorer.max_distance": max_distance}), name, strength)
-    run = ExplorationRun(cfg, None, None)
-    return run, inject(run, name, strength, seed)
+    wrap = FaultWrap(name, strength, seed)
+    run = build(cfg, wrap=wrap)
+    return run, wrap.injector
+
+
+def _explore(run):
+    return result_of(run, run.explorer.run())
 
 
 def test_daq_timeouts_are_retried_then_stop_the_run():
     run, fault = _faulty_run("daq_timeout", 1.0)
-    result = run.run(False)
+    result = _explore(run)
     assert result.stopped_because == STOP_ACQUISITION and result.steps == 0
-    assert len(run.acquisition_faults) == fault.hits == 4        # 1 attempt + 3 retries
+    assert len(run.explorer.log.acquisition_faults) == fault.hits == 4   # 1 attempt + 3 retries
     run, fault = _faulty_run("daq_timeout", 0.4)
-    result = run.run(False)
+    result = _explore(run)
     assert fault.hits > 0 and result.stopped_because in (STOP_ACQUISITION, STOP_MAX_DISTANCE)
-    assert len(run.acquisition_faults) == fault.hits
+    assert len(run.explorer.log.acquisition_faults) == fault.hits
 
 
 def test_nan_records_are_lost_measurements_and_the_run_goes_on():
     run, fault = _faulty_run("daq_nan", 0.3)
-    result = run.run(False)
+    result = _explore(run)
+    safeguard = run.explorer.safeguard
     assert result.stopped_because == STOP_MAX_DISTANCE
-    assert fault.hits > 0 and run.safeguard.lost_records == fault.hits
-    assert "NaN or inf at sample" in run.safeguard.last_signal_error
+    assert fault.hits > 0 and safeguard.lost_records == fault.hits
+    assert "NaN or inf at sample" in safeguard.last_signal_error
     assert sum(e is None for e in result.echo_m) >= fault.hits
     assert result.coverage[-1] > 0.2
     # nothing mapped: the run stops after max_lost_records (here below the 3 bootstrap
     # measurements, after which a run without any in-plate cell has no frontier)
     run, fault = _faulty_run("daq_nan", 1.0, **{"explorer.max_lost_records": 2})
-    result = run.run(False)
+    result = _explore(run)
     assert result.stopped_because == STOP_SIGNAL_LOST
-    assert result.steps == 1 and not run.mapper.in_plate.any()   # the stopping one is not traced
+    assert result.steps == 1 and not run.maps.mapper.in_plate.any()  # the stopping one: untraced
 
 
 def test_a_tracker_that_keeps_jumping_stops_the_run():
     run, fault = _faulty_run("tag_jump", 1.0, **{"explorer.max_pose_losses": 2})
-    result = run.run(False)
+    result = _explore(run)
     assert result.stopped_because == STOP_TRACKER_LOST
-    assert run.safeguard.pose_jumps == fault.hits == run.config.explorer.max_pose_losses
-    assert not run.mapper.in_plate.any()
+    max_losses = run.world.config.explorer.max_pose_losses
+    assert run.explorer.safeguard.pose_jumps == fault.hits == max_losses == 2
+    assert not run.maps.mapper.in_plate.any()
 
 
 def test_lost_records_in_slam_mode_map_each_measurement_at_its_own_pose():
@@ -248,15 +292,16 @@ def test_lost_records_in_slam_mode_map_each_measurement_at_its_own_pose():
     run, fault = _faulty_run("daq_nan", 0.2, max_distance=2.0,
                              **{"backend.kind": "factor-graph",
                                 "backend.rebuild_tolerance": 0.001})
-    result = run.run(False)
+    result = _explore(run)
     assert result.stopped_because in (STOP_MAX_DISTANCE, "no_valid_frontier")
-    poses = run.backend.poses()
-    assert fault.hits > 0 and run.rebuilds > 0
-    assert run.mapper.count == len(run._pose_index) == len(poses) - fault.hits
-    at = sensor_position(poses[np.array(run._pose_index)], run.robot.sensor_offset)
-    np.testing.assert_allclose(run.mapper.positions, at, atol=1e-12)
-    fresh = PlateMapper(run.config, run.spec, grid=run.config.explorer.grid)
-    fresh.rebuild(at, list(run.mapper.observations))
+    poses, mapper = run.session.poses(), run.maps.mapper
+    assert fault.hits > 0 and run.session.rebuilds > 0
+    assert mapper.count == len(run.maps.pose_index) == len(poses) - fault.hits
+    at = sensor_position(poses[np.array(run.maps.pose_index)], run.world.robot.sensor_offset)
+    np.testing.assert_allclose(mapper.positions, at, atol=1e-12)
+    cfg = run.world.config
+    fresh = PlateMapper(cfg, run.world.spec, grid=cfg.explorer.grid)
+    fresh.rebuild(at, list(mapper.observations))
     np.testing.assert_allclose(result.plate_estimate.corners, fresh.estimate().plate.corners,
                                atol=1e-9)
     assert result.coverage[-1] > 0.5 and result.min_edge_distance_m > 0.05

@@ -1,4 +1,4 @@
-"""The live loop (`ugw live` / `ugw record`, explorer/live.py) on the simulated adapters."""
+"""The live loop (`ugw live` / `ugw record`, explorer/live/) on the simulated adapters."""
 
 from __future__ import annotations
 
@@ -76,7 +76,7 @@ def test_live_all_simulated_explores_records_and_process_reproduces(tmp_path: Pa
 def test_live_with_a_perfect_tracker_is_the_simulated_loop(tmp_path: Path) -> None:
     """Same decisions: with a noise-free tracker the twins reproduce `run_exploration`
     (the float32 record moves the first echoes by < 1 µm)."""
-    from explorer.engine.loop import run_exploration
+    from explorer.sim.run import run_exploration
 
     cfg = Config().replace(**{"plate.width": 0.8, "plate.height": 0.5,
                               "simulation.tracker_position_noise": 0.0,
@@ -156,8 +156,9 @@ def test_persistent_daq_fault_stops_safely(tmp_path: Path) -> None:
     run = LiveRun(SHORT, tmp_path / "d.h5")
     run.adapters.acquisition = FlakyAcquisition(run.adapters.acquisition, at=5, k=None)
     stops = []
-    stop = run.vehicle.stop
-    run.vehicle.stop = lambda: (stops.append(1), stop())[1]
+    robot = run.adapters.robot
+    stop = robot.stop
+    robot.stop = lambda: (stops.append(1), stop())[1]
     result = run.run()
     assert result.stopped_because == "acquisition_fault"
     assert len(result.acquisition_faults) == 4  # the first attempt and 3 retries
@@ -169,7 +170,11 @@ def test_persistent_daq_fault_stops_safely(tmp_path: Path) -> None:
 
 def test_sigint_to_the_command_keeps_the_recording(tmp_path: Path) -> None:
     path = tmp_path / "dataset.h5"
+    # a plate large enough that the run is still going when the signal comes, under load too
+    config = tmp_path / "large.toml"
+    config.write_text("[explorer]\ngrid_half_extent = 3.0\n")
     proc = subprocess.Popen([sys.executable, "-m", "explorer.cli.main", "live", "--no-figures",
+                             "--plate", "2.6x1.6", "--config", str(config),
                              "--out", str(tmp_path)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     try:

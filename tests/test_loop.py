@@ -3,14 +3,9 @@
 import numpy as np
 import pytest
 
-from explorer.engine.loop import (
-    STOP_MAX_DISTANCE,
-    STOP_NO_VALID,
-    ExplorationRun,
-    blind_range,
-    run_exploration,
-    safety_margin,
-)
+from explorer.engine.explorer import STOP_MAX_DISTANCE
+from explorer.planning.planner import STOP_NO_VALID, blind_range, safety_margin
+from explorer.sim.run import build, run_exploration
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.sensing.observation import EchoObservation
@@ -77,17 +72,19 @@ def test_safety_margin_follows_the_sensing_blind_range():
 
 
 def test_contradicting_echo_is_gated():
-    run = ExplorationRun(Config().replace(**SMALL), None, None)
-    run.measure()                                       # true echo ≈ 0.3 m at the start
+    run = build(Config().replace(**SMALL))
+    assert run.explorer.measure() == ""                 # true echo ≈ 0.3 m at the start
+    maps, xy = run.maps, run.localizer.sensor_xy
+    assert maps.mapper.count == 1 and maps.rejected == 0
     r = np.linspace(0.005, 2.0, 400)
     far = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.9)
-    verdict = run.verdict(run.sensor_est, far, run.mapper.count)
+    verdict = maps.add(xy, far)
     assert verdict.mapped is None and verdict.dropped
-    run._map(run.sensor_est, far, verdict, -1)
-    assert run.mapper.observations[-1].first_echo is None and run.rejected == 1
+    assert maps.mapper.observations[-1].first_echo is None and maps.rejected == 1
     near = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.31)
-    verdict = run.verdict(run.sensor_est, near, run.mapper.count)
+    verdict = maps.add(xy, near)
     assert verdict.mapped == 0.31 and not verdict.dropped and verdict.retracted == 0
+    assert maps.mapper.observations[-1].first_echo == 0.31 and maps.rejected == 1
 
 
 def test_bad_configurations_are_clear_errors():

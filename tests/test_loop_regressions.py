@@ -7,7 +7,7 @@
 - With those fixed, prior seed 12 flip-flopped between edge goals up to the 30 m limit.
 """
 
-from explorer.engine.loop import run_exploration
+from explorer.sim.run import run_exploration
 from ugw_slam.core.config import Config
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from explorer.sim.robot import ParticleRobot, PoseSource, UnicycleRobot, make_robot
+from explorer.sim.robot import ParticleRobot, SimulatedTracker, UnicycleRobot, make_robot
 from ugw_slam.core.config import RobotConfig
 from ugw_slam.core.errors import ConfigError
 
@@ -56,10 +56,10 @@ def test_unicycle_slip_is_seeded():
 
 def test_pose_source_noise():
     robot = make_robot(RobotConfig(kind="particle"), (0.2, 0.2))
-    np.testing.assert_array_equal(PoseSource(robot).sensor_xy(np.random.default_rng(0)),
-                                  [0.2, 0.2])
-    rng = np.random.default_rng(1)
-    noisy = np.array([PoseSource(robot, 0.01).sensor_xy(rng) for _ in range(2000)])
+    np.testing.assert_array_equal(SimulatedTracker(robot).sensor_xy(), [0.2, 0.2])
+    tracker = SimulatedTracker(robot, 0.01, np.random.default_rng(1))
+    noisy = np.array([tracker.sensor_xy() for _ in range(2000)])
+    assert tracker.heading() == robot.pose[2]
     assert noisy.std(axis=0) == pytest.approx([0.01, 0.01], rel=0.1)
 
 

@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from explorer.cli.main import main
-from explorer.engine.loop import run_exploration
 from explorer.sim.robot import WheelOdometry
+from explorer.sim.run import build, result_of, run_exploration
 from ugw_slam.core.config import BackendConfig, Config
+from ugw_slam.core.geometry import sensor_position
+from ugw_slam.evaluation.echo_accuracy import OutlierPipeline
 from ugw_slam.evaluation.trajectory import read_tum
+from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.sensing.observation import EchoObservation
 
 #: a small plate so that a whole exploration takes a few seconds (as in test_loop.py)
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
@@ -101,27 +105,25 @@ def test_the_reported_plate_is_mapped_at_the_final_smoothed_poses():
     # when a sensor position moved by > backend.rebuild_tolerance (3 cm), so at the end they
     # were built at poses up to 1.9 cm from the final ones (corner error 3.70 cm scored;
     # 1.6 mm after this 3 m run)
-    from explorer.engine.loop import ExplorationRun
-    from ugw_slam.core.geometry import sensor_position
-    from ugw_slam.mapping.mapper import PlateMapper
-
     cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 8,
                               "explorer.max_distance": 3.0})
-    run = ExplorationRun(cfg, None, None)
     seen = {}
-    final_rebuild = run._map_at_final_poses
 
-    def spy():
-        seen["stale"] = np.array(run._map_poses)
-        final_rebuild()
+    def after_each_measurement(state):  # the poses the maps were built at, before `finish`
+        seen["stale"] = np.array(run.session.map_poses)
+        seen["steps"] = state.step
 
-    run._map_at_final_poses = spy
-    result = run.run(False)
-    stale = sensor_position(seen["stale"], run.robot.sensor_offset)
-    final = sensor_position(run.backend.poses(), run.robot.sensor_offset)
+    run = build(cfg, observer=after_each_measurement)
+    result = result_of(run, run.explorer.run())
+    assert seen["steps"] == result.steps                   # the last measurement's poses
+    offset = run.world.robot.sensor_offset
+    stale = sensor_position(seen["stale"], offset)
+    final = sensor_position(run.session.poses(), offset)
+    assert stale.shape == final.shape
     assert np.hypot(*(final - stale).T).max() > 0.001      # the maps were behind the poses
-    fresh = PlateMapper(cfg, run.spec, grid=cfg.explorer.grid)
-    fresh.rebuild(final, list(run.mapper.observations))
+    np.testing.assert_array_equal(np.array(run.session.map_poses), run.session.poses())
+    fresh = PlateMapper(cfg, run.world.spec, grid=cfg.explorer.grid)
+    fresh.rebuild(final, list(run.maps.mapper.observations))
     np.testing.assert_allclose(result.plate_estimate.corners, fresh.estimate().plate.corners,
                                atol=1e-9)
 
@@ -132,39 +134,35 @@ def test_a_rebuild_replays_the_gate_and_takes_retracted_echoes_out_of_the_maps()
     the rectangle's edge out past it (slam_accuracy --outliers 0.1, seed 1: 86 cm corner
     error). A dropped echo stays dropped at the rebuild, and the disks are re-placed at the
     smoothed positions."""
-    from explorer.engine.loop import ExplorationRun
-    from ugw_slam.sensing.observation import EchoObservation
-
     cfg = Config().replace(**{**SMALL, "backend.kind": "factor-graph",
                               "explorer.max_distance": 0.3})
-    run = ExplorationRun(cfg, None, None)
-    run.run(False)
+    run = build(cfg)
+    run.explorer.run()
+    maps, mapper = run.maps, run.maps.mapper
     r = np.linspace(0.005, 2.0, 400)
-    xy, k = run.sensor_est.copy(), len(run._fed) - 1
-    true = float(run.plate.signed_distance(run.robot.sensor_xy[None, :])[0])
+    xy, k = run.localizer.sensor_xy.copy(), run.session.index
+    assert k == len(run.session.fed) - 1 >= 0
+    true = run.world.true_distance()
 
     def offer(echo):
         obs = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), echo)
-        verdict = run.verdict(xy, obs, run.mapper.count)
-        run._map(xy, obs, verdict, k)
-        return verdict
+        return maps.add(xy, obs, k)
 
     long = offer(true + 0.028)                 # within the 3 cm gate: passes, mapped
     assert long.mapped == pytest.approx(true + 0.028)
     assert offer(true + 1.0).dropped           # far too long: dropped
     # 2 cm short, within the gate: shows the first one too long by > 2 · echo_tolerance
     assert offer(true - 0.02).retracted == 1
-    too_long, dropped = run.mapper.count - 3, run.mapper.count - 2
-    assert run._unmap and run.mapper.observations[too_long].first_echo is not None
-    poses = run.backend.poses()
-    assert run._rebuild_maps(poses)
-    assert run.mapper.observations[too_long].first_echo is None
-    assert run.mapper.observations[dropped].first_echo is None
-    assert run.mapper.observations[-1].first_echo == pytest.approx(true - 0.02)
-    assert too_long in run.clearance.retracted_tags and not run._unmap
-    from ugw_slam.core.geometry import sensor_position
-    at = sensor_position(poses[np.array(run._pose_index)], run.robot.sensor_offset)
-    np.testing.assert_allclose(run.mapper.positions, at, atol=1e-12)
+    too_long, dropped = mapper.count - 3, mapper.count - 2
+    assert maps.stale and mapper.observations[too_long].first_echo is not None
+    poses = run.session.poses()
+    assert run.session.rebuild(poses)
+    assert mapper.observations[too_long].first_echo is None
+    assert mapper.observations[dropped].first_echo is None
+    assert mapper.observations[-1].first_echo == pytest.approx(true - 0.02)
+    assert too_long in maps.clearance.retracted_tags and not maps.stale
+    at = sensor_position(poses[np.array(maps.pose_index)], run.world.robot.sensor_offset)
+    np.testing.assert_allclose(mapper.positions, at, atol=1e-12)
 
 
 def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
@@ -172,20 +170,17 @@ def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
     m for 0.374 m), both mapped, then dropped every true echo after them, 2 of the 6 nearest
     mapped echoes against 4, until 10 rejections in a row stopped the run at 23 % coverage.
     After three such drops both lose their votes, and leave the maps."""
-    import sys
-    from pathlib import Path
-
-    from explorer.engine.loop import ExplorationRun
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    from slam_accuracy import OutlierPipeline
-
     cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 14,
                               "explorer.max_distance": 2.5})
-    run = ExplorationRun(cfg, None, None)
-    run.pipeline = OutlierPipeline(run.pipeline, 0.1, np.random.default_rng([14, 0x0071]))
-    result = run.run(False)
+
+    def with_outliers(raw, world):
+        raw.pipeline = OutlierPipeline(raw.pipeline, 0.1, np.random.default_rng([14, 0x0071]))
+        return raw
+
+    run = build(cfg, wrap=with_outliers)
+    result = result_of(run, run.explorer.run())
+    assert run.explorer.sensor.pipeline.replaced > 0        # the outliers were injected
     assert result.stopped_because == "max_distance" and result.coverage[-1] > 0.8
-    assert sorted(run.clearance.unvoted_tags) == [64, 69]
-    assert all(run.mapper.observations[k].first_echo is None for k in (64, 69))
+    assert sorted(run.maps.clearance.unvoted_tags) == [64, 69]
+    assert all(run.maps.mapper.observations[k].first_echo is None for k in (64, 69))
     assert result.min_edge_distance_m > 0.1

@@ -10,7 +10,7 @@ from explorer.planning.strategies import (
     make_strategy,
     utilities,
 )
-from ugw_slam.core.config import ExplorerConfig
+from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
@@ -23,16 +23,22 @@ SENSOR = np.array([0.2, 0.2])
 TRUE = Plate.rectangle(2.0, 1.0)
 
 
+def alpha(value):
+    return Config().replace(**{"explorer.alpha": value})
+
+
 def context(estimate):
-    return PlanningContext(CANDIDATES, SENSOR, PROB, SPEC, estimate, TRUE)
+    return PlanningContext(CANDIDATES, SENSOR, PROB, SPEC, estimate)
 
 
 def test_registry_and_factory():
-    assert set(STRATEGIES) == {"proposed", "closest", "random", "prior", "pathgain"}
-    for name in STRATEGIES:
-        s = make_strategy(name, ExplorerConfig(alpha=0.4))
+    assert set(STRATEGIES.names()) == {"proposed", "closest", "random", "prior", "pathgain"}
+    for name in STRATEGIES.names():
+        s = make_strategy(name, alpha(0.4), prior=TRUE)
         assert isinstance(s, Strategy) and s.name == name
-    assert make_strategy("proposed", ExplorerConfig(alpha=0.4)).alpha == 0.4
+    assert make_strategy("proposed", alpha(0.4)).alpha == 0.4
+    assert make_strategy("prior", alpha(0.4), prior=TRUE).alpha == 0.4
+    assert make_strategy("pathgain", alpha(0.4)).alpha == 0.4
     assert make_strategy("proposed").multi_step and not make_strategy("closest").multi_step
     with pytest.raises(ConfigError, match="explorer.strategy"):
         make_strategy("greedy")
@@ -52,8 +58,8 @@ def test_random_is_seeded_and_covers_all():
 
 def test_proposed_trades_distance_for_gain():
     # with the true plate as estimate: radii 0.105, 0.495, 0.305 → gains ∝ r²
-    low_alpha = make_strategy("proposed", ExplorerConfig(alpha=0.2))
-    high_alpha = make_strategy("proposed", ExplorerConfig(alpha=0.95))
+    low_alpha = make_strategy("proposed", alpha(0.2))
+    high_alpha = make_strategy("proposed", alpha(0.95))
     rng = np.random.default_rng(0)
     assert low_alpha.choose(context(TRUE), rng) == 1          # the rich far point
     assert high_alpha.choose(context(TRUE), rng) == 0         # the near point
@@ -61,13 +67,13 @@ def test_proposed_trades_distance_for_gain():
     assert u[1] == pytest.approx(0.8) and u[0] == pytest.approx(0.2)
 
 
-def test_prior_uses_the_true_plate_not_the_estimate():
-    # a wrong estimate that makes the central point look poor (close to its edge)
+def test_prior_uses_its_prior_map_not_the_estimate():
+    # a wrong estimate that makes the central point look poor (close to its edge); the
+    # prior map is the true plate
     wrong = Plate.rectangle(1.05, 0.55)
-    cfg = ExplorerConfig(alpha=0.2)
+    cfg = alpha(0.2)
     rng = np.random.default_rng(0)
     assert make_strategy("proposed", cfg).choose(context(wrong), rng) == 2
-    assert make_strategy("prior", cfg).choose(context(wrong), rng) == 1
-    no_truth = PlanningContext(CANDIDATES, SENSOR, PROB, SPEC, wrong, None)
+    assert make_strategy("prior", cfg, prior=TRUE).choose(context(wrong), rng) == 1
     with pytest.raises(ConfigError, match="prior"):
-        make_strategy("prior").choose(no_truth, rng)
+        make_strategy("prior", cfg)

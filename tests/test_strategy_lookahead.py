@@ -1,11 +1,13 @@
 """The path-gain planner (explorer.planning.pathgain): union coverage along a path, the
 case where it disagrees with the thesis' point gain, ambiguity of opposite sides, a run."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from explorer.engine.loop import run_exploration
 from explorer.planning.pathgain import (
+    PathGainParams,
     PathGainStrategy,
     ambiguous_axes,
     gain_cells,
@@ -20,16 +22,35 @@ from explorer.planning.strategies import (
     utilities,
 )
 from explorer.planning.utility import gain_radius, information_gain
+from explorer.sim.run import run_exploration
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.grid import GridSpec
 
 
+def pathgain(**params):
+    return PathGainStrategy(PathGainParams(**params))
+
+
+def replan(strategy, context, seed=0):
+    """One replan as the engine makes it: `choose`, then `accept` of the choice."""
+    k = strategy.choose(context, np.random.default_rng(seed))
+    strategy.accept(context, k)
+    return k
+
+
+def at(context, xy):
+    """The same context with the sensor at `xy`."""
+    return dataclasses.replace(context, sensor_xy=np.asarray(xy, dtype=float))
+
+
 def test_registered_and_built_by_the_factory():
-    assert STRATEGIES["pathgain"] is PathGainStrategy
+    assert "pathgain" in STRATEGIES
+    assert STRATEGIES.get("pathgain").factory is PathGainStrategy
     s = make_strategy("pathgain")
     assert s.name == "pathgain" and s.multi_step and s.alpha == 0.7
+    assert s.params == PathGainParams()
 
 
 def test_swept_area_is_the_stadium_of_the_disks():
@@ -74,9 +95,9 @@ def test_path_gain_prefers_a_goal_the_point_gain_does_not():
     cand = np.array([[1.75, 0.3], [0.6, 0.3]])                    # A (0.25 m), B (0.9 m)
     point = information_gain(prob, spec, cand, gain_radius(cand, plate))
     assert point[0] > 10 * point[1]                               # eq. 3.13 wants A
-    ctx = PlanningContext(cand, sensor, prob, spec, plate, plate)
+    ctx = PlanningContext(cand, sensor, prob, spec, plate)
     assert int(np.argmax(utilities(ctx, plate, 0.0))) == 0
-    one_goal = PathGainStrategy(top_k=0, cost_to_go=0.0, resolve_limit=0.0)
+    one_goal = pathgain(top_k=0, cost_to_go=0.0, resolve_limit=0.0)
     score = one_goal.scores(ctx)
     # J = A / (L + L0): A's pocket 0.0314 m² / 0.35 m; B's band ≈ 0.25 × 0.54 m² / 1.0 m
     assert score[0] == pytest.approx(np.pi * 0.1**2 / 0.35, rel=0.05)
@@ -84,7 +105,7 @@ def test_path_gain_prefers_a_goal_the_point_gain_does_not():
     rng = np.random.default_rng(0)
     assert one_goal.choose(ctx, rng) == 1
     # a second goal can only add to a path's score (the "none" continuation is kept)
-    lookahead = PathGainStrategy(cost_to_go=0.0, resolve_limit=0.0).scores(ctx)
+    lookahead = pathgain(cost_to_go=0.0, resolve_limit=0.0).scores(ctx)
     assert np.all(lookahead >= score - 1e-12)
 
 
@@ -109,42 +130,81 @@ def test_short_seeded_run_is_reproducible_and_safe():
 def test_remembered_sides_keep_the_larger_estimate_during_the_opening():
     # the estimate flips from the true 1.7 × 1.0 plate back to a 1 × 1 square whose unheard
     # right side hugs the known region: the gain keeps the right side at 1.7 for `memory`
-    strategy = PathGainStrategy(memory=0.6)
+    strategy = pathgain(memory=0.6)
     wide, square = Plate.rectangle(1.7, 1.0), Plate.rectangle(1.0, 1.0)
-    assert strategy.remembered(wide) is wide
-    assert np.allclose(strategy.remembered(square).bounds, (0.0, 0.0, 1.7, 1.0), atol=1e-9)
-    strategy._travelled = 0.6
-    assert strategy.remembered(square) is square
+    spec = GridSpec((-0.1, -0.1), 0.02, (60, 100))
+    cand = np.array([[0.5, 0.3], [0.3, 0.6], [0.6, 0.6]])
+    first = PlanningContext(cand, np.array([0.2, 0.3]), np.full(spec.shape, 0.5), spec, wide)
+    assert strategy.remembered(wide, strategy.recall(first)) is wide
+    replan(strategy, first)                      # a gain replan: wide's sides are stored
+    later = dataclasses.replace(first, plate_estimate=square)
+    assert np.allclose(strategy.remembered(square, strategy.recall(later)).bounds,
+                       (0.0, 0.0, 1.7, 1.0), atol=1e-9)
+    # choosing alone remembers nothing: a fresh strategy asked the same has no wide sides
+    fresh = pathgain(memory=0.6)
+    fresh.choose(first, np.random.default_rng(0))
+    assert fresh.remembered(square, fresh.recall(later)) is square
+    moved = at(later, [0.8, 0.3])                # 0.6 m on from the accepted replan
+    memory = strategy.recall(moved)
+    assert memory.travelled == pytest.approx(0.6)
+    assert strategy.remembered(square, memory) is square
 
 
 def test_a_pair_heard_from_different_places_is_not_ambiguous():
     strategy = PathGainStrategy()
     sensor = np.array([0.68, 0.49])                 # midway between bottom and top
     wide = Plate.rectangle(1.7, 1.0)
-    strategy._seen = [np.array([0.2 + t, 0.2 + 0.3 * t / 0.48]) for t in (0.0, 0.24, 0.48)]
-    assert len(strategy.ambiguous(wide, sensor)) == 0          # moved 0.3 m across it
+    seen = np.array([[0.2 + t, 0.2 + 0.3 * t / 0.48] for t in (0.0, 0.24, 0.48)])
+    assert len(strategy.ambiguous(wide, sensor, 0.0, seen)) == 0   # moved 0.3 m across it
     # a 1.7 × 0.39 estimate whose top is the mirror of the bottom echo: the sensor has only
     # moved along the pair, so the pair is still to resolve
     thin = Plate.rectangle(1.7, 0.39)
-    strategy._seen = [np.array([x, 0.195]) for x in (0.2, 0.5, 0.8)]
-    axes = strategy.ambiguous(thin, np.array([0.8, 0.195]))
+    seen = np.array([[x, 0.195] for x in (0.2, 0.5, 0.8)])
+    axes = strategy.ambiguous(thin, np.array([0.8, 0.195]), 0.0, seen)
     assert axes.shape == (1, 2) and abs(axes[0, 1]) == pytest.approx(1.0)
     # a square estimate keeps both pairs open while the sensor sits at its centre
-    strategy._seen = [np.array([t, t]) for t in (0.2, 0.35, 0.5)]
-    assert len(strategy.ambiguous(Plate.rectangle(1.0, 1.0), np.array([0.5, 0.5]))) == 2
-    strategy._travelled = 0.6                                   # resolve_limit
-    assert len(strategy.ambiguous(Plate.rectangle(1.0, 1.0), np.array([0.5, 0.5]))) == 0
+    square, centre = Plate.rectangle(1.0, 1.0), np.array([0.5, 0.5])
+    seen = np.array([[t, t] for t in (0.2, 0.35, 0.5)])
+    assert len(strategy.ambiguous(square, centre, 0.0, seen)) == 2
+    assert len(strategy.ambiguous(square, centre, 0.6, seen)) == 0     # resolve_limit
+
+
+def test_the_memory_holds_the_accepted_replans_only():
+    # the positions at the accepted replans and the travel between them are what
+    # `ambiguous` is given; a `choose` without `accept` leaves the memory as it was
+    spec = GridSpec((-0.1, -0.1), 0.02, (60, 100))
+    thin = Plate.rectangle(1.7, 0.39)
+    cand = np.array([[1.0, 0.195], [1.2, 0.2]])
+    ctx = PlanningContext(cand, np.array([0.2, 0.195]), np.full(spec.shape, 0.5), spec, thin,
+                          heading=0.0)
+    strategy = PathGainStrategy()
+    for x in (0.2, 0.4):
+        replan(strategy, at(ctx, [x, 0.195]))
+    here = at(ctx, [0.6, 0.195])
+    before = strategy.recall(here)
+    strategy.choose(here, np.random.default_rng(0))
+    strategy.choose(here, np.random.default_rng(1))
+    memory = strategy.recall(here)
+    for field in dataclasses.fields(memory):
+        np.testing.assert_array_equal(getattr(memory, field.name), getattr(before, field.name))
+    np.testing.assert_allclose(memory.seen, [[0.2, 0.195], [0.4, 0.195], [0.6, 0.195]])
+    assert memory.travelled == pytest.approx(0.4)
+    np.testing.assert_allclose(memory.heading, [0.2, 0.0], atol=1e-12)
+    np.testing.assert_allclose(memory.placement, [1.0, 0.0], atol=1e-12)
+    # moved along the pair only: it is still to resolve
+    assert memory.axes.shape == (1, 2) and abs(memory.axes[0, 1]) == pytest.approx(1.0)
+    np.testing.assert_array_equal(
+        memory.axes, strategy.ambiguous(thin, here.sensor_xy, memory.travelled, memory.seen))
 
 
 def test_two_ambiguous_pairs_go_diagonal_first_then_along_one_axis():
-    strategy = PathGainStrategy(opening=0.25)
+    strategy = pathgain(opening=0.25)
     axes = np.array([[1.0, 0.0], [0.0, 1.0]])
     moves = np.array([[0.3, 0.0], [0.3 / np.sqrt(2), 0.3 / np.sqrt(2)], [0.0, -0.2]])
-    assert np.allclose(strategy.across(moves, axes), [0.0, 0.3 / np.sqrt(2), 0.0])
-    strategy._travelled = 0.4
-    assert np.allclose(strategy.across(moves, axes), [0.3, 0.0, 0.2])
+    assert np.allclose(strategy.across(moves, axes, 0.0), [0.0, 0.3 / np.sqrt(2), 0.0])
+    assert np.allclose(strategy.across(moves, axes, 0.4), [0.3, 0.0, 0.2])
     # one pair: plain distance across it
-    assert np.allclose(strategy.across(moves, axes[:1]), [0.3, 0.3 / np.sqrt(2), 0.0])
+    assert np.allclose(strategy.across(moves, axes[:1], 0.0), [0.3, 0.3 / np.sqrt(2), 0.0])
 
 
 def test_the_one_goal_option_pays_the_way_back_too():
@@ -155,9 +215,9 @@ def test_the_one_goal_option_pays_the_way_back_too():
     prob[(x >= 0.95) & (x <= 1.2)] = 0.5                          # a band 0.55–0.8 m behind A
     prob[np.hypot(x - 1.9, y - 0.3) <= 0.1] = 0.5                # pocket next to A
     cand = np.array([[1.75, 0.3]])
-    ctx = PlanningContext(cand, np.array([1.5, 0.3]), prob, spec, plate, plate)
-    free = PathGainStrategy(top_k=0, cost_to_go=0.0, resolve_limit=0.0, memory=0.0)
-    paid = PathGainStrategy(top_k=0, cost_to_go=0.6, resolve_limit=0.0, memory=0.0)
+    ctx = PlanningContext(cand, np.array([1.5, 0.3]), prob, spec, plate)
+    free = pathgain(top_k=0, cost_to_go=0.0, resolve_limit=0.0, memory=0.0)
+    paid = pathgain(top_k=0, cost_to_go=0.6, resolve_limit=0.0, memory=0.0)
     # A's path leaves the band unlabelled, on average ≈ 0.7 m away: J = A/(0.35 + 0.6·0.7)
     ratio = free.scores(ctx)[0] / paid.scores(ctx)[0]
     assert ratio == pytest.approx((0.35 + 0.6 * 0.7) / 0.35, rel=0.05)
@@ -190,15 +250,23 @@ def test_unheard_sides_are_pushed_out_for_the_gain_during_the_opening():
     square = Plate.rectangle(1.0, 1.0)
     t = np.array([0.2, 0.28, 0.36, 0.44, 0.5])
     diagonal = np.column_stack([t, t, t])
-    strategy = PathGainStrategy(heard_count=3, optimism=0.4, memory=0.6)
-    assert np.allclose(strategy.optimistic(square, diagonal).bounds, (0.0, 0.0, 1.4, 1.4))
+    strategy = pathgain(heard_count=3, optimism=0.4, memory=0.6)
+    spec = GridSpec((-0.1, -0.1), 0.02, (60, 60))
+    ctx = PlanningContext(np.array([[0.7, 0.5], [0.5, 0.7]]), np.array([0.2, 0.2]),
+                          np.full(spec.shape, 0.5), spec, square, echoes=diagonal)
+    opening = strategy.recall(ctx)
+    assert opening.travelled == 0.0
+    assert np.allclose(strategy.optimistic(square, diagonal, opening).bounds,
+                       (0.0, 0.0, 1.4, 1.4))
     # three echoes from under the top side (d = 1 − y) make it heard: only the right moves
     up = np.array([[0.5, 0.56, 0.44], [0.5, 0.6, 0.4], [0.5, 0.64, 0.36]])
-    pushed = strategy.optimistic(square, np.vstack([diagonal, up]))
+    pushed = strategy.optimistic(square, np.vstack([diagonal, up]), opening)
     assert np.allclose(pushed.bounds, (0.0, 0.0, 1.4, 1.0))
-    strategy._travelled = 0.6                                    # after `memory`
-    assert strategy.optimistic(square, diagonal) is square
-    assert PathGainStrategy(optimism=0.0).optimistic(square, diagonal) is square
+    replan(strategy, ctx)
+    after = strategy.recall(at(ctx, [0.2, 0.8]))                 # after `memory`
+    assert after.travelled == pytest.approx(0.6)
+    assert strategy.optimistic(square, diagonal, after) is square
+    assert pathgain(optimism=0.0).optimistic(square, diagonal, opening) is square
 
 
 @pytest.mark.parametrize("heading, expected", [(np.pi / 4, (1, 1)), (-3 * np.pi / 4, (-1, -1)),
@@ -213,24 +281,30 @@ def test_the_placement_heading_breaks_the_four_way_tie_at_the_start(heading, exp
     cand = sensor + 0.125 * signs
     prob = np.full(spec.shape, 0.5)
     for seed in range(5):
-        ctx = PlanningContext(cand, sensor, prob, spec, square, None, heading,
-                              np.array([[0.2, 0.2, 0.2]]))
+        ctx = PlanningContext(cand, sensor, prob, spec, square, heading=heading,
+                              echoes=np.array([[0.2, 0.2, 0.2]]))
         k = PathGainStrategy().choose(ctx, np.random.default_rng(seed))
         assert tuple(signs[k]) == expected
 
 
 def test_a_one_axis_resolving_move_asks_for_an_early_replan():
     assert replan_distance(make_strategy("proposed"), 0.2) == 0.2
-    strategy = PathGainStrategy(opening=0.25, resolve_replan=0.06)
+    strategy = pathgain(opening=0.25, resolve_replan=0.06)
     assert replan_distance(strategy, 0.2) == 0.2                  # nothing chosen yet
     spec = GridSpec((-0.5, -0.5), 0.01, (200, 200))
     square = Plate.rectangle(1.0, 1.0)
     cand = np.array([[0.95, 0.5], [0.5, 0.95], [0.05, 0.5]])
     ctx = PlanningContext(cand, np.array([0.5, 0.5]), np.full(spec.shape, 0.5), spec, square,
-                          None, np.pi / 4, np.zeros((0, 3)))
-    strategy._last_sensor, strategy._travelled = np.array([0.2, 0.2]), 0.0
-    strategy.choose(ctx, np.random.default_rng(0))               # travelled 0.42 > opening
+                          heading=np.pi / 4, echoes=np.zeros((0, 3)))
+    replan(strategy, at(ctx, [0.2, 0.2]))                         # near a corner: no pair
+    assert replan_distance(strategy, 0.2) == 0.2
+    strategy.choose(ctx, np.random.default_rng(0))                # asked only: no change
+    assert replan_distance(strategy, 0.2) == 0.2
+    assert strategy.recall(ctx).travelled == pytest.approx(0.3 * np.sqrt(2))  # > opening
+    assert len(strategy.recall(ctx).axes) == 2
+    replan(strategy, ctx)                                         # a one-axis resolving move
     assert replan_distance(strategy, 0.2) == pytest.approx(0.06)
-    strategy._travelled = 0.7                                     # past resolve_limit
-    strategy.choose(ctx, np.random.default_rng(0))
+    replan(strategy, at(ctx, [0.5, 0.4]))
+    assert strategy.recall(ctx).travelled == pytest.approx(0.3 * np.sqrt(2) + 0.2)
+    replan(strategy, ctx)                                         # past resolve_limit
     assert replan_distance(strategy, 0.2) == 0.2

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
+import explorer.sim.run
 from explorer.cli.main import main
-from explorer.engine.loop import ExplorationRun
 from explorer.experiments.benchmark import RunRecord
 from explorer.experiments.stress import Cell, FaultRun, run_campaign, summarize, write_outputs
 from ugw_slam.core.config import Config
@@ -44,15 +44,19 @@ def test_cells_parse_names_and_strengths():
 
 
 def test_a_crash_inside_a_run_is_counted_not_raised(monkeypatch, tmp_path):
-    real_run = ExplorationRun.run
+    real_build = explorer.sim.run.build
 
-    def flaky(self, progress):
-        if self.config.seed == 1:
-            self.measure()
-            raise RuntimeError("boom in the loop")
-        return real_run(self, progress)
+    def flaky(config, **parts):
+        run = real_build(config, **parts)
+        if config.seed == 1:
+            def crash():
+                run.explorer.measure()
+                raise RuntimeError("boom in the loop")
 
-    monkeypatch.setattr(ExplorationRun, "run", flaky)
+            run.explorer.run = crash
+        return run
+
+    monkeypatch.setattr(explorer.sim.run, "build", flaky)
     cfg = Config().replace(**TINY)
     campaign = run_campaign(cfg, [Cell("none", 0.0)], ["proposed"], 2, workers=1,
                             progress=False)

@@ -2,32 +2,10 @@
 
 Every measurement z(t) goes through the `SensingPipeline` (eq. 3.1 correlation, eq. 3.2
 envelope, Algorithm 3 / matching-pursuit first echo d*) at the dataset's own sampling rate,
-with the propagation model built from the dataset's attributes (sampling_rate,
-center_frequency, cycles, plate_thickness, and the bulk velocities or the named material),
-which override the configuration. The record length of the configuration becomes the
-dataset's n_samples / sampling_rate. The records are sensed in blocks
-(`SensingPipeline.process_batch`: one matrix product for eq. 3.1 and one Hilbert transform
-for eq. 3.2 over the whole block).
-
-Poses (x, y, yaw of the robot's rotation centre, in the dataset's plate frame):
-
-- ``ground-truth`` (the thesis mode): the tracker poses /measurements/pose as given
-  (vectorised; no backend object is needed); rows without a tracker pose (NaN) are skipped
-  and counted in `ProcessResult.n_skipped`; the first echoes pass the exploration loop's
-  echo gate (`gate_echoes`: explorer.echo_gate above the 1-Lipschitz bound of the earlier
-  ones is dropped), so a recorded exploration gives the live loop's plate estimate;
-- ``dead-reckoning`` / ``ekf`` / ``factor-graph``: the odometry increments
-  u_i = (o_{i−1})⁻¹ ∘ o_i of /measurements/odometry (rows without odometry are skipped; the
-  increment across a gap is exact), the first echo of each measurement, and the tracker
-  poses as priors where present (`tracker_priors`). The start pose is the first tracker
-  pose, or the first odometry pose when the run has none (odometry frame = plate frame).
-  The backend's plate landmark is seeded with the beamforming rectangle once it is stable
-  (`PlateStability`), as in the live loop.
-
-Sensor positions are pose ∘ sensor_offset. The grids of `PlateMapper` are sized to cover the
-sensor path plus a margin of the largest first echo + `GRID_MARGIN` (at least
-`GRID_MARGIN`, at most sensing.r_max): the edges the data can locate lie within echo range
-of the path. With a SLAM backend the maps are rebuilt at the final smoothed poses.
+with the propagation model built from the dataset's attributes (`dataset_config`); the poses
+come from the tracker (``ground-truth``, the thesis mode) or from a SLAM backend over the
+odometry, and the `PlateMapper` gives the plate estimate (eq. 3.5). `process_dataset`
+describes each step.
 """
 
 from __future__ import annotations
@@ -43,12 +21,14 @@ from numpy.typing import NDArray
 from ugw_slam.core.config import Config, MaterialConfig
 from ugw_slam.core.errors import ConfigError, DatasetError, SignalError
 from ugw_slam.core.geometry import Plate, sensor_position
-from ugw_slam.estimation import BACKENDS, make_backend
-from ugw_slam.estimation.base import PlateStability, heard_echoes
-from ugw_slam.estimation.echo_model import between, compose
+from ugw_slam.core.se2 import between, compose
+from ugw_slam.estimation import BACKENDS
+from ugw_slam.estimation.base import heard_echoes
+from ugw_slam.estimation.session import SlamSession
 from ugw_slam.evaluation.trajectory import max_corner_error
 from ugw_slam.io.dataset import Dataset, read_dataset
 from ugw_slam.mapping.clearance import gate_echoes
+from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import GRID_KINDS, PlateMapper
 from ugw_slam.mapping.rectangle import RectangleEstimate
@@ -193,7 +173,35 @@ def _sense(pipeline: SensingPipeline, dataset: Dataset,
 def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
                     backend: str = "ground-truth", grid: str = "occupancy", *,
                     tracker_priors: bool = True) -> ProcessResult:
-    """Echoes, poses and plate estimate of a recorded run (see the module docstring).
+    """Echoes, poses and plate estimate of a recorded run.
+
+    The propagation model is built from the dataset's attributes (sampling_rate,
+    center_frequency, cycles, plate_thickness, and the bulk velocities or the named
+    material), which override the configuration. The record length of the configuration
+    becomes the dataset's n_samples / sampling_rate. The records are sensed in blocks
+    (`SensingPipeline.process_batch`: one matrix product for eq. 3.1 and one Hilbert
+    transform for eq. 3.2 over the whole block).
+
+    Poses (x, y, yaw of the robot's rotation centre, in the dataset's plate frame):
+
+    - ``ground-truth`` (the thesis mode): the tracker poses /measurements/pose as given
+      (vectorised; no backend object is needed); rows without a tracker pose (NaN) are
+      skipped and counted in `ProcessResult.n_skipped`; the first echoes pass the
+      exploration loop's echo gate (`gate_echoes`: explorer.echo_gate above the 1-Lipschitz
+      bound of the earlier ones is dropped), so a recorded exploration gives the live loop's
+      plate estimate;
+    - ``dead-reckoning`` / ``ekf`` / ``factor-graph``: the odometry increments
+      u_i = (o_{i−1})⁻¹ ∘ o_i of /measurements/odometry (rows without odometry are skipped;
+      the increment across a gap is exact), the first echo of each measurement, and the
+      tracker poses as priors where present (`tracker_priors`). The start pose is the first
+      tracker pose, or the first odometry pose when the run has none (odometry frame = plate
+      frame). The backend's plate landmark is seeded with the beamforming rectangle once it
+      is stable (`PlateStability`), as in the live loop.
+
+    Sensor positions are pose ∘ sensor_offset. The grids of `PlateMapper` are sized to cover
+    the sensor path plus a margin of the largest first echo + `GRID_MARGIN` (at least
+    `GRID_MARGIN`, at most sensing.r_max): the edges the data can locate lie within echo
+    range of the path. With a SLAM backend the maps are rebuilt at the final smoothed poses.
 
     `tracker_priors` (SLAM backends): give the tracker poses to the backend as priors;
     when false only the start pose comes from the tracker.
@@ -235,12 +243,11 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
         for p, obs in zip(sensor_xy, observations, strict=True):
             mapper.update(p, obs)
     else:
-        rows, poses, observations, landmark = _run_backend(ds, cfg, backend, grid, pipeline,
-                                                           tracker_priors)
+        rows, poses, maps, landmark, observations, n_gated = _run_backend(
+            ds, cfg, backend, grid, pipeline, tracker_priors)
         echoes = [o.first_echo for o in observations]
         sensor_xy = sensor_position(poses, offset)
-        mapper = PlateMapper(cfg, grid_for_path(sensor_xy, echoes, cfg), grid)
-        mapper.rebuild(sensor_xy, observations)
+        mapper = maps.mapper
     return ProcessResult(
         backend=backend, grid=grid, config=cfg, estimate=mapper.estimate(),
         n_measurements=len(ds), n_skipped=len(ds) - len(rows),
@@ -253,8 +260,12 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
 
 def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: SensingPipeline,
                  tracker_priors: bool
-                 ) -> tuple[NDArray[np.intp], FloatArray, list[EchoObservation], Plate | None]:
-    """Odometry-driven backend over the rows with odometry; returns the final poses."""
+                 ) -> tuple[NDArray[np.intp], FloatArray, GatedMaps, Plate | None,
+                            list[EchoObservation], int]:
+    """The SLAM session of the loop (`SlamSession`) over the rows with odometry: the maps
+    take each measurement at the backend's sensor position through the echo gate and follow
+    the smoothed trajectory. Returns the rows, the final poses, the maps at them, the
+    landmark, each row's observation as the gate passed it, and how many echoes it dropped."""
     rows = np.flatnonzero(np.isfinite(ds.odometry).all(axis=1))
     if rows.size == 0:
         raise DatasetError(f"{ds.path}: /measurements/odometry has no finite row; backend "
@@ -267,28 +278,37 @@ def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: Sensi
         start = compose(start, between(odo[tracked[0]], odo[0]))
     increments = np.vstack([np.zeros(3)] + [between(a, b) for a, b in zip(odo[:-1], odo[1:],
                                                                           strict=True)])
-    observations = _sense(pipeline, ds, rows)
-    echoes = [o.first_echo for o in observations]
-    backend = make_backend(cfg, start, kind)
-    # A mapper on a grid with room for odometry drift, only to seed the plate landmark.
+    detected = _sense(pipeline, ds, rows)
+    # A grid with room for odometry drift around the dead-reckoned path.
     dead = _chain(start, increments)
     path_length = float(np.sum(np.hypot(increments[:, 0], increments[:, 1])))
     offset = np.asarray(ds.meta.sensor_offset, dtype=float)
-    seed_xy = sensor_position(dead, offset)
-    mapper = PlateMapper(cfg, grid_for_path(seed_xy, echoes, cfg,
-                                            slack=0.2 * path_length + 0.1), grid)
-    stability = PlateStability.from_config(cfg.backend)
-    for k, (i, obs) in enumerate(zip(rows, observations, strict=True)):
+    spec = grid_for_path(sensor_position(dead, offset), [o.first_echo for o in detected], cfg,
+                         slack=0.2 * path_length + 0.1)
+    maps = GatedMaps(cfg, spec, grid)
+    session = SlamSession(cfg.replace(**{"backend.kind": kind}), start, maps)
+    mapped: list[int] = []
+    held = cfg.explorer.bootstrap_measurements
+    maps.hold()
+    for k, (i, obs) in enumerate(zip(rows, detected, strict=True)):
         ext = ds.pose[i] if tracker_priors or k == 0 else None
-        backend.add(increments[k], heard_echoes(obs, cfg.backend.further_echoes), ext)
-        if backend.plate() is None:
-            xy = sensor_position(backend.current_pose(), offset)
-            if mapper.spec.contains(xy[None, :])[0]:
-                mapper.update(xy, obs)
-                est = mapper.estimate()
-                if stability.update(None if est is None else est.plate) and est is not None:
-                    backend.initialize_plate(est.plate)
-    return rows, backend.poses(), observations, backend.plate()
+        pose = session.add(increments[k], heard_echoes(obs, cfg.backend.further_echoes), ext)
+        xy = session.sensor_xy(pose)
+        if spec.contains(xy[None, :])[0]:
+            maps.add(xy, obs, session.index)
+            mapped.append(k)
+        if k == held - 1:
+            maps.release()
+        session.follow(pose)
+    if len(rows) < held:
+        maps.release()
+    session.finish()
+    observations = list(detected)
+    for k, obs in zip(mapped, maps.gated, strict=True):
+        observations[k] = obs
+    n_gated = sum(d.first_echo is not None and g.first_echo is None
+                  for d, g in zip(detected, observations, strict=True))
+    return rows, session.poses(), maps, session.plate(), observations, n_gated
 
 
 def _chain(start: FloatArray, increments: FloatArray) -> FloatArray:

@@ -11,10 +11,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from explorer.cli.options import add_world_arguments, world_overrides
+from explorer.cli.options import add_world_arguments, check_registered, registered, world_overrides
 from explorer.experiments.benchmark import DEFAULT_STRATEGIES
 from ugw_slam.core.config import Config
-from ugw_slam.core.errors import ConfigError
 
 NAME = "benchmark"
 HELP = ("Monte-Carlo comparison of strategies: c70/c80/c83 tables, coverage-vs-distance "
@@ -33,8 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="explorations per strategy, seeds 0..N-1 (default 50)")
     parser.add_argument("--strategies", type=_strategy_list,
                         default=list(DEFAULT_STRATEGIES),
-                        help="comma-separated, from proposed, prior, closest, random, pathgain"
-                        " (default " + ",".join(DEFAULT_STRATEGIES) + "; pathgain is the "
+                        help="comma-separated, from " + ", ".join(registered("strategy"))
+                        + " (default " + ",".join(DEFAULT_STRATEGIES) + "; pathgain is the "
                         "planner beyond the thesis, docs/planner.md)")
     add_world_arguments(parser)
     g = parser.add_argument_group("execution")
@@ -51,12 +50,8 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _check_strategies(names: list[str]) -> None:
-    from explorer.planning.strategies import STRATEGIES
-
-    unknown = [n for n in names if n not in STRATEGIES]
-    if unknown:
-        raise ConfigError(f"--strategies: unknown {', '.join(unknown)} "
-                          f"(known: {', '.join(STRATEGIES)})")
+    """ConfigError naming --strategies and the known names for an unregistered strategy."""
+    check_registered("--strategies", names, "strategy")
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:

@@ -14,18 +14,15 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
-import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn, Protocol
 
-import numpy as np
-
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import UgwError
 from ugw_slam.core.geometry import parse_plate_spec
+from ugw_slam.io.results import write_json  # noqa: F401 - re-exported for the subcommands
 
 
 class Subcommand(Protocol):
@@ -91,25 +88,6 @@ def one_line(exc: BaseException) -> str:
     else:
         text = str(exc) or type(exc).__name__
     return " ".join(text.split())
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Write JSON with numpy values converted and NaN/inf as null."""
-    path.write_text(json.dumps(_jsonable(data), indent=1) + "\n", encoding="utf-8")
 
 
 def run_command(module: Any, args: argparse.Namespace) -> int:

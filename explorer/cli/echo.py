@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from explorer.cli.common import plate_overrides, write_json
+from explorer.cli.options import registered
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import GeometryError
 
@@ -32,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sensor position in the plate frame [m] (default 0.28,0.5)")
     parser.add_argument("--plate", default=None, metavar="WxH[:angle_deg[:x0,y0]]",
                         help="plate size [m] and pose in the world (default: [plate])")
-    parser.add_argument("--detector", default=None, choices=("pursuit", "prominence"),
+    parser.add_argument("--detector", default=None, choices=registered("detector"),
                         help="first-echo detector (default: sensing.detector)")
     parser.add_argument("--fs", type=float, default=None, metavar="HZ",
                         help="sampling rate [Hz] (default: signal.sampling_rate)")

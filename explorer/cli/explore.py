@@ -17,18 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.options import add_world_arguments, world_overrides
+from explorer.cli.options import add_world_arguments, registered, world_overrides
 from ugw_slam.core.config import Config
 
 NAME = "explore"
 HELP = "autonomous frontier exploration of a simulated plate (writes result.json, figures)"
 
-STRATEGY_NAMES = ("proposed", "closest", "random", "prior")
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_world_arguments(parser)
-    parser.add_argument("--strategy", choices=STRATEGY_NAMES,
+    parser.add_argument("--strategy", choices=registered("strategy"),
                         help="goal selection (default proposed)")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
 
@@ -42,8 +40,8 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     from explorer.cli.common import write_json
-    from explorer.engine.loop import run_exploration
     from explorer.experiments.plots import FrameRecorder, save_snapshots, write_gif
+    from explorer.sim.run import run_exploration
 
     recorder = FrameRecorder(config.explorer.rho)
     states = []

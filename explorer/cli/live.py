@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.explore import STRATEGY_NAMES
-from explorer.cli.options import add_world_arguments, world_overrides
+from explorer.cli.options import add_world_arguments, registered, world_overrides
 from ugw_slam.core.config import Config
 
 NAME = "live"
@@ -49,7 +48,7 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_world_arguments(parser)
-    parser.add_argument("--strategy", choices=STRATEGY_NAMES,
+    parser.add_argument("--strategy", choices=registered("strategy"),
                         help="goal selection (default proposed)")
     add_live_arguments(parser)
 

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import os
 
-# One BLAS thread per process: the correlation (eq. 3.1) is a small matrix-vector product
-# and took 7 ms instead of 0.3 ms with two OpenBLAS threads on 2 cores (measured). Set
-# before numpy is imported; a value the user exported wins.
+# One BLAS thread per process (docs/decisions.md). Set before numpy is imported; a value
+# the user exported wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 

@@ -2,18 +2,34 @@
 
 `add_world_arguments` adds --plate, --start, --grid, --robot and --backend (all optional:
 a flag left out keeps the config file's value); `world_overrides` turns the given ones into
-dotted `Config.replace` overrides. Malformed values are usage errors (exit code 2).
+dotted `Config.replace` overrides. Malformed values are usage errors (exit code 2). The
+choices of component flags are the names registered for their role (`registered`).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from typing import Any
 
 from explorer.cli.common import plate_overrides
-from ugw_slam.core.errors import GeometryError
+from ugw_slam.core.errors import ConfigError, GeometryError
 from ugw_slam.core.geometry import parse_plate_spec
-from ugw_slam.estimation import BACKENDS
+from ugw_slam.core.registry import registry
+
+
+def registered(role: str) -> tuple[str, ...]:
+    """The component names registered for `role` (the choices of its flag)."""
+    return registry(role).names()
+
+
+def check_registered(option: str, names: Sequence[str], role: str) -> None:
+    """ConfigError naming `option`, the unknown names and the known ones, if any of `names`
+    is not registered for `role` (for comma lists such as --strategies)."""
+    known = registered(role)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"{option}: unknown {', '.join(unknown)} (known: {', '.join(known)})")
 
 
 def plate_spec(text: str) -> tuple[float, float, float, float, float]:
@@ -45,10 +61,10 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--start", type=point_spec, metavar="X,Y",
                    help="sensor start in the plate frame, metres from the bottom-left corner "
                         "along its edges (default 0.2,0.2)")
-    g.add_argument("--grid", choices=("occupancy", "inplate"),
+    g.add_argument("--grid", choices=registered("grid"),
                    help="occupancy grid (ch. 3) or in-plate points grid (ch. 4)")
-    g.add_argument("--robot", choices=("particle", "unicycle"), help="simulated robot")
-    g.add_argument("--backend", choices=BACKENDS,
+    g.add_argument("--robot", choices=registered("robot"), help="simulated robot")
+    g.add_argument("--backend", choices=registered("backend"),
                    help="pose backend: ground-truth (tracker poses, the thesis) or, with "
                         "drifting odometry and no tracker, factor-graph, ekf, dead-reckoning")
 

@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from explorer.cli.common import write_json
+from explorer.cli.options import registered
 from ugw_slam.core.config import Config
-from ugw_slam.estimation import BACKENDS
 
 NAME = "process"
 HELP = "offline processing of a recorded dataset: echoes, plate estimate, grids, TUM trajectory"
@@ -17,10 +17,10 @@ HELP = "offline processing of a recorded dataset: echoes, plate estimate, grids,
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", type=Path, metavar="DATASET.h5",
                         help="recorded or simulated dataset (format v1)")
-    parser.add_argument("--backend", default=None, choices=BACKENDS,
+    parser.add_argument("--backend", default=None, choices=registered("backend"),
                         help="pose backend (default: backend.kind, ground-truth): ground-truth "
                              "uses the tracker poses; the others run on the odometry")
-    parser.add_argument("--grid", default=None, choices=("occupancy", "inplate"),
+    parser.add_argument("--grid", default=None, choices=registered("grid"),
                         help="grid kind (default: explorer.grid, occupancy)")
     parser.add_argument("--no-tracker", action="store_true",
                         help="SLAM backends: use the tracker only for the start pose, not as "

@@ -1,4 +1,4 @@
-"""`ugw stress`: the fault-injection campaign (issue 8), see explorer/experiments/stress.py.
+"""`ugw stress`: the fault-injection campaign, see explorer/experiments/stress.py.
 
 Writes stress.json (one row per scenario × strategy), result.json (the rows, the settings
 and every run), table.md, crashes.log and stress.png into --out.
@@ -11,8 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from explorer.cli.benchmark import _check_strategies
-from explorer.cli.options import add_world_arguments, world_overrides
+from explorer.cli.options import add_world_arguments, check_registered, world_overrides
 from ugw_slam.core.config import Config
 
 NAME = "stress"
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     from explorer.experiments.benchmark import SAFETY_DISTANCE_M
     from explorer.experiments.stress import Cell, all_cells, run_campaign, write_outputs
 
-    _check_strategies(args.strategies)
+    check_registered("--strategies", args.strategies, "strategy")
     cells = all_cells() if args.scenarios is None else [Cell.parse(s) for s in args.scenarios]
     campaign = run_campaign(config, cells, args.strategies, args.runs, workers=args.workers,
                             progress=not args.no_progress)

@@ -1,34 +1,10 @@
-"""Safety checks of one exploration run under faults (issue 8; beyond the thesis).
+"""Safety checks of one exploration run under faults (beyond the thesis).
 
 The thesis assumes a working tracker and DAQ. Here every measurement passes three checks
-before it reaches the mapper, and the run stops safely when they keep failing:
-
-- Record: a record the sensing pipeline refuses (SignalError: NaN samples, clipping, an
-  empty or constant record) is a lost measurement: no echo, nothing mapped.
-  `explorer.max_lost_records` lost records in a row stop the run ("signal_lost").
-- Pose (ground-truth mode, a tracker): a LOST reading (NaN) is not mapped. A reading is a
-  pose jump, and is not mapped either, when it lies farther from the last accepted sensor
-  position than the sensor path travelled since then plus `explorer.pose_jump_tolerance`
-  (the sensor cannot move farther than its path length: |p_k − p_j| ≤ s_k − s_j). The
-  position the planner uses stays the last accepted one. A jump small enough to pass (at
-  most the travel plus the tolerance) would make every later correct reading look like a
-  jump, so the anchor is re-set when REANCHOR_AGREEMENTS consecutive readings agree with
-  each other by the same bound and move by at least half the travel between them (a frozen
-  tracker, repeating one position, never agrees). `explorer.max_pose_losses` measurements
-  in a row without an accepted pose stop the run ("tracker_lost").
-- Consistency: `explorer.max_rejected_echoes` first echoes in a row rejected (the robot
-  then drives without an accepted echo, typically because a wrong echo that passed the
-  gate made the earlier ones look short), or over the last `explorer.consistency_window`
-  mapped measurements, a share of
-  rejected first echoes (dropped by the loop's echo gate, or a clearance disk retracted)
-  above `explorer.max_rejected_echo_share`, or over the last window of tracker readings a
-  share of pose jumps above `explorer.max_pose_jump_share`, stops the run
-  ("inconsistent_estimate").
-
-Stopping (rather than a conservative fallback such as creeping on with a larger margin) is
-the chosen behaviour: a stopped robot is on the plate by construction, and every trigger
-above means the inputs the safety layer relies on (tracked position, first echoes) can no
-longer be trusted. docs/reliability.md gives the reasoning and the measured cost.
+(record, pose, consistency; `Safeguard` lists them) before it reaches the mapper, and the run
+stops safely when they keep failing: "signal_lost", "tracker_lost" or
+"inconsistent_estimate". docs/decisions.md says why it stops rather than falling back;
+docs/reliability.md gives the reasoning and the measured cost.
 """
 
 from __future__ import annotations
@@ -61,7 +37,31 @@ class Pipeline(Protocol):
 
 @dataclass
 class Safeguard:
-    """The checks of the module docstring for one run; `stop_reason` says when to stop."""
+    """The checks of one run; `stop_reason` says when to stop.
+
+    - Record: a record the sensing pipeline refuses (SignalError: NaN samples, clipping, an
+      empty or constant record) is a lost measurement: no echo, nothing mapped.
+      `explorer.max_lost_records` lost records in a row stop the run ("signal_lost").
+    - Pose (ground-truth mode, a tracker): a LOST reading (NaN) is not mapped. A reading is
+      a pose jump, and is not mapped either, when it lies farther from the last accepted
+      sensor position than the sensor path travelled since then plus
+      `explorer.pose_jump_tolerance` (the sensor cannot move farther than its path length:
+      |p_k − p_j| ≤ s_k − s_j). The position the planner uses stays the last accepted one. A
+      jump small enough to pass (at most the travel plus the tolerance) would make every
+      later correct reading look like a jump, so the anchor is re-set when
+      REANCHOR_AGREEMENTS consecutive readings agree with each other by the same bound and
+      move by at least half the travel between them (a frozen tracker, repeating one
+      position, never agrees). `explorer.max_pose_losses` measurements in a row without an
+      accepted pose stop the run ("tracker_lost").
+    - Consistency: `explorer.max_rejected_echoes` first echoes in a row rejected (the robot
+      then drives without an accepted echo, typically because a wrong echo that passed the
+      gate made the earlier ones look short), or over the last
+      `explorer.consistency_window` mapped measurements, a share of rejected first echoes
+      (dropped by the loop's echo gate, or a clearance disk retracted) above
+      `explorer.max_rejected_echo_share`, or over the last window of tracker readings a
+      share of pose jumps above `explorer.max_pose_jump_share`, stops the run
+      ("inconsistent_estimate").
+    """
 
     last_xy: FloatArray                   # last accepted sensor position (world frame)
     # the bounds default to the explorer section's (one source: ugw_slam.core.config)
@@ -113,7 +113,7 @@ class Safeguard:
 
     def check_pose(self, tracked_xy: ArrayLike, travelled: float) -> FloatArray | None:
         """The tracked sensor position if it is plausible, None when it is LOST (NaN) or a
-        jump: |p − p_last| > (s − s_last) + tolerance, s the sensor path length (module
+        jump: |p − p_last| > (s − s_last) + tolerance, s the sensor path length (class
         docstring, also for the re-anchoring)."""
         p = np.asarray(tracked_xy, dtype=float)
         lost = not bool(np.all(np.isfinite(p)))
@@ -148,7 +148,7 @@ class Safeguard:
         self.consecutive_rejected_echoes = self.consecutive_rejected_echoes + 1 if rejected else 0
 
     def stop_reason(self) -> str:
-        """"" while the run may go on, else why it must stop (module docstring)."""
+        """"" while the run may go on, else why it must stop (class docstring)."""
         if self.consecutive_lost_records >= self.max_lost_records:
             return STOP_SIGNAL_LOST
         if self.consecutive_pose_losses >= self.max_pose_losses:

@@ -1,17 +1,10 @@
 """Monte-Carlo comparison of exploration strategies (thesis Tables 3.2 / 4.1, Figs. 3.11 / 4.2).
 
 Each strategy runs N explorations with seeds 0 … N−1 (offset by config.seed) on the same
-configuration; a run is ``run_fn(config.replace(seed=s, **{"explorer.strategy": name}))`` (default
-`explorer.engine.loop.run_exploration`), a deterministic function of its configuration. Jobs go to
-a local process pool (spawn context, all cores by default), to an existing Dask distributed
-cluster, or run in-process when ``workers == 1``; results are put back in (strategy, seed)
-order, so the executor never changes them.
-
-The summary per strategy gives c_X (explorer.experiments.metrics: first measurement reaching
-X) as mean ± sample std over the runs that reach it and the share of runs that do, the final
-coverage, and the smallest true sensor-to-edge distance over all runs. The physical bound
-(explorer.experiments.oracle) is the reference row ``oracle``; the thesis' own numbers sit
-beside the simulated ones with their source.
+configuration, in a local process pool, on a Dask cluster or in-process (`run_jobs`). The
+summary per strategy (`summarize`) gives c_X, the final coverage and the smallest true
+sensor-to-edge distance. The physical bound (explorer.experiments.oracle) is the reference
+row ``oracle``; the thesis' own numbers sit beside the simulated ones with their source.
 """
 
 from __future__ import annotations
@@ -29,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.common import write_json
 from explorer.experiments.metrics import (
     CoverageBands,
     CoverageStat,
@@ -40,10 +32,11 @@ from explorer.experiments.metrics import (
 from explorer.experiments.oracle import ORACLE_TARGETS, OracleResult, oracle_from_config
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
+from ugw_slam.io.results import write_json
 
 #: coverage levels of the table: c70, c80 (Table 3.2), c83 (Table 4.1)
 TARGETS: tuple[float, ...] = (0.70, 0.80, 0.83)
-#: a run that comes closer than this to a true edge is a defect (issue: never below 5 cm)
+#: a run that comes closer than this to a true edge is a defect (docs/decisions.md)
 SAFETY_DISTANCE_M = 0.05
 DEFAULT_STRATEGIES: tuple[str, ...] = ("proposed", "closest", "random", "prior", "pathgain")
 
@@ -117,7 +110,7 @@ class RunRecord:
 def run_one(config: Config, strategy: str, seed: int, run_fn: RunFn | None = None) -> RunRecord:
     """One job: the run of `strategy` with `seed` (picklable, executed on a worker)."""
     if run_fn is None:
-        from explorer.engine.loop import run_exploration
+        from explorer.sim.run import run_exploration
         run_fn = run_exploration
     cfg = config.replace(seed=seed, **{"explorer.strategy": strategy})
     t0 = time.perf_counter()
@@ -144,9 +137,13 @@ def run_jobs(config: Config, strategies: Sequence[str], runs: int, *,
              scheduler: str | None = None, progress: bool = True) -> list[RunRecord]:
     """Run every (strategy, seed) job and return the records in (strategy, seed) order.
 
-    Seeds are config.seed … config.seed + runs − 1 (0 … N−1 by default).
+    Seeds are config.seed … config.seed + runs − 1 (0 … N−1 by default). A run is
+    ``run_fn(config.replace(seed=s, **{"explorer.strategy": name}))`` (default
+    `explorer.sim.run.run_exploration`), a deterministic function of its configuration.
     scheduler: address of an existing Dask distributed scheduler; otherwise a local process
-    pool of `workers` processes (default: all cores), or in-process when workers == 1.
+    pool (spawn context) of `workers` processes (default: all cores), or in-process when
+    workers == 1. Results are put back in (strategy, seed) order, so the executor never
+    changes them.
     """
     check_jobs(strategies, runs, workers)
     from tqdm import tqdm
@@ -240,7 +237,12 @@ class StrategySummary:
 
 def summarize(records: Sequence[RunRecord], strategy: str,
               targets: Sequence[float] = TARGETS) -> StrategySummary:
-    """The table row of one strategy from its runs."""
+    """The table row of one strategy from its runs.
+
+    c_X (explorer.experiments.metrics: first measurement reaching X) as mean ± sample std
+    over the runs that reach it and the share of runs that do, the final coverage, and the
+    smallest true sensor-to-edge distance over all runs.
+    """
     rows = [r for r in records if r.strategy == strategy]
     if not rows:
         raise ConfigError(f"no runs of strategy {strategy!r}")

@@ -3,33 +3,12 @@
 With perfect echoes, a measurement at p reports the true nearest-edge distance d(p), and the
 best any grid can do is label the disk of radius d(p) around p in-plate (the ISM of eq. 3.7
 marks cells closer than d* as free). The coverage of a path is therefore bounded by the area
-of the union of these disks over the measurements taken every Δ along it, divided by the
-plate area. `oracle_bounds` searches sensor paths from the start for the shortest one whose
-disk union reaches a target coverage X; no strategy that measures every Δ can do better on
-the same plate (up to the search being a search, see below).
-
-Model and choices
-- Measurements at arc length s = 0, Δ, 2Δ, ... along the path, the start included.
-- c_X of a path is the arc length of the first measurement at which the coverage reaches X
-  (first sample, as `explorer.experiments.metrics.distance_to_coverage`).
-- Coverage is evaluated on a raster of the true plate (cell centres inside it), vectorised:
-  the squared-distance test |c − p|² ≤ d(p)² for all cells and the K measurements of a path
-  is one broadcast (separable in x and y), and the first measurement covering each cell
-  gives the whole coverage-vs-distance trace at once.
-- Paths are polylines start → w_1 → … → w_k, k = 1 … `max_waypoints`, with every waypoint
-  at least `margin` from every edge. The plate is convex, so the whole polyline then keeps
-  that margin. The default margin is ρ (config.explorer.rho = 15 cm), the same clearance
-  the strategies demand of their goals; pass 0.05 for the hard safety limit instead.
-- Search (coarse to fine, seeded, deterministic): waypoints are added one at a time; each
-  stage runs differential evolution (scipy.optimize.differential_evolution, Latin-hypercube
-  population seeded with the previous stage's path) over the last two waypoints on a raster
-  twice as coarse, then Nelder–Mead polishes all waypoints on the fine raster. Targets are
-  solved in increasing order; each is searched from scratch and also continued from the
-  lower target's path cut where that one reached its target, and the shorter result wins.
-  The objective is c_X interpolated linearly between the two samples that bracket X (a
-  continuous surrogate, also reported); the bound is the first-sample c_X of the polished
-  path on the fine raster. Being a heuristic search, it is an upper estimate of the true
-  bound (within a sample or two, checked against a brute-force grid of 2-waypoint paths).
+of the union of these disks over the measurements at arc length s = 0, Δ, 2Δ, … along it
+(the start included), divided by the plate area; c_X is the arc length of the first
+measurement at which it reaches X (first sample, as
+`explorer.experiments.metrics.distance_to_coverage`). `oracle_bounds` searches polylines from
+the start for the shortest c_X; no strategy that measures every Δ can do better on the same
+plate, up to the search being a heuristic one (an upper estimate; see docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -101,7 +80,10 @@ class DiskCoverageRaster:
                 - points[:, 1:] * self._edge_n[1]).min(axis=1)
 
     def trace(self, points: ArrayLike) -> FloatArray:
-        """Coverage after each measurement: area of ∪_{j≤k} disk(p_j, d(p_j)) / plate area."""
+        """Coverage after each measurement: area of ∪_{j≤k} disk(p_j, d(p_j)) / plate area.
+
+        One broadcast over all cells and the K measurements; the first measurement covering
+        each cell gives the whole coverage-vs-distance trace at once."""
         p = as_points(points, "measurement points")
         d = np.maximum(self.edge_distance(p), 0.0)
         ex = ((self._xs[:, None] - p[:, 0]) ** 2 - d * d).astype(self._dtype)  # (nx, K)
@@ -211,9 +193,10 @@ def _search(coarse: DiskCoverageRaster, fine: DiskCoverageRaster, start: FloatAr
 
     Starting from the waypoints `prefix` (empty, or the path of a lower target cut where it
     reached that target), stage k adds a waypoint up to max_waypoints: seeded differential
-    evolution on the coarse raster over the last two waypoints (the only one for k = 1), the
-    earlier ones fixed, the population holding stage k − 1's path with its last leg split.
-    Then a Nelder–Mead polish of all waypoints on the fine raster.
+    evolution (scipy.optimize.differential_evolution, Latin-hypercube population) on the
+    coarse raster (twice the fine cell) over the last two waypoints (the only one for k = 1),
+    the earlier ones fixed, the population holding stage k − 1's path with its last leg
+    split. Then a Nelder–Mead polish of all waypoints on the fine raster.
     """
     x0, y0, x1, y1 = coarse.plate.bounds
     box = np.array([(x0 + margin, x1 - margin), (y0 + margin, y1 - margin)])
@@ -287,8 +270,17 @@ def oracle_bounds(plate: Plate, start: ArrayLike,
                   seed: int = 0) -> dict[float, OracleResult]:
     """Shortest paths from `start` (world frame) whose disk-union coverage reaches each target.
 
-    Targets are searched in increasing order, each seeded with the paths found for the lower
-    ones. Cached per (plate, start, targets, settings) within the process.
+    Paths are polylines start → w_1 → … → w_k, k = 1 … `max_waypoints`, with every waypoint
+    at least `margin` from every edge; the plate is convex, so the whole polyline then keeps
+    that margin. The default margin is ρ (config.explorer.rho = 15 cm), the same clearance
+    the strategies demand of their goals; pass 0.05 for the hard safety limit instead.
+    The search (`_search`, coarse to fine, seeded, deterministic) adds waypoints one at a
+    time. Targets are solved in increasing order; each is searched from scratch and also
+    continued from the lower target's path cut where that one reached its target, and the
+    shorter result wins. The objective is c_X interpolated linearly between the two samples
+    that bracket X (a continuous surrogate, also reported); the bound is the first-sample
+    c_X of the polished path on the fine raster. Cached per (plate, start, targets,
+    settings) within the process.
     """
     targets = tuple(float(t) for t in targets)
     if not targets or not all(0.0 < t <= 1.0 for t in targets):

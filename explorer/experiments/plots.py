@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from explorer.engine.loop import LoopState  # noqa: E402
+from explorer.engine.explorer import LoopState  # noqa: E402
 from explorer.planning.frontiers import extract_frontiers  # noqa: E402
 from ugw_slam.core.geometry import Plate  # noqa: E402
 
@@ -33,10 +33,10 @@ class Frame:
 
     step: int
     distance: float
-    coverage: float
+    coverage: float | None
     probability: NDArray[np.float32]
     extent: tuple[float, float, float, float]
-    plate_true: Plate
+    plate_true: Plate | None
     plate_estimate: Plate | None
     frontier_xy: FloatArray
     frontier_valid: NDArray[np.bool_]
@@ -58,7 +58,12 @@ class FrameRecorder:
     def _crop(self, state: LoopState) -> tuple[slice, slice, tuple[float, float, float, float]]:
         if self._window is None:
             spec = state.spec
-            x0, y0, x1, y1 = state.plate_true.bounds
+            if state.plate_true is None:   # no true plate (the lab): the whole grid
+                x0, y0 = spec.origin
+                x1 = x0 + spec.shape[1] * spec.cell
+                y1 = y0 + spec.shape[0] * spec.cell
+            else:
+                x0, y0, x1, y1 = state.plate_true.bounds
             m = self.view_margin
             ny, nx = spec.shape
             c0 = max(int((x0 - m - spec.origin[0]) // spec.cell), 0)
@@ -108,7 +113,8 @@ def plot_snapshot(ax: plt.Axes, frame: Frame) -> None:
     (blue)."""
     ax.imshow(frame.probability, origin="lower", extent=frame.extent, cmap="gray_r",
               vmin=0.0, vmax=1.0, interpolation="nearest")
-    ax.plot(*_outline(frame.plate_true).T, "k-", lw=1.5, label="true plate")
+    if frame.plate_true is not None:
+        ax.plot(*_outline(frame.plate_true).T, "k-", lw=1.5, label="true plate")
     if frame.plate_estimate is not None:
         ax.plot(*_outline(frame.plate_estimate).T, "r-", lw=1.2, label="estimate M̂")
     f, v = frame.frontier_xy, frame.frontier_valid
@@ -125,8 +131,8 @@ def plot_snapshot(ax: plt.Axes, frame: Frame) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"step {frame.step}: {frame.distance:.2f} m, coverage {frame.coverage:.0%}",
-                 fontsize=9)
+    area = "" if frame.coverage is None else f", coverage {frame.coverage:.0%}"
+    ax.set_title(f"step {frame.step}: {frame.distance:.2f} m{area}", fontsize=9)
 
 
 def save_snapshots(frames: list[Frame], out_dir: Path, count: int = 4) -> list[Path]:
@@ -156,7 +162,8 @@ def write_gif(frames: list[Frame], path: Path, fps: int = 5, dpi: int = 50) -> N
     first = frames[0]
     image = ax.imshow(first.probability, origin="lower", extent=first.extent, cmap="gray_r",
                       vmin=0.0, vmax=1.0, interpolation="nearest")
-    ax.plot(*_outline(first.plate_true).T, "k-", lw=1.5)
+    if first.plate_true is not None:
+        ax.plot(*_outline(first.plate_true).T, "k-", lw=1.5)
     estimate, = ax.plot([], [], "r-", lw=1.2)
     invalid, = ax.plot([], [], "k.", ms=2)
     valid, = ax.plot([], [], "r.", ms=2)
@@ -180,7 +187,8 @@ def write_gif(frames: list[Frame], path: Path, fps: int = 5, dpi: int = 50) -> N
         track.set_data(f.trajectory[:, 0], f.trajectory[:, 1])
         sensor.set_data(f.trajectory[-1:, 0], f.trajectory[-1:, 1])
         goal.set_data(*(([f.goal[0]], [f.goal[1]]) if f.goal is not None else ([], [])))
-        title.set_text(f"step {f.step}: {f.distance:.2f} m, coverage {f.coverage:.0%}")
+        area = "" if f.coverage is None else f", coverage {f.coverage:.0%}"
+        title.set_text(f"step {f.step}: {f.distance:.2f} m{area}")
         return [image, estimate, invalid, valid, track, sensor, goal, title]
 
     anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)

@@ -1,18 +1,14 @@
-"""The fault-injection campaign behind `ugw stress` (issue 8; beyond the thesis).
+"""The fault-injection campaign behind `ugw stress` (beyond the thesis).
 
-A cell is a fault scenario at one strength (explorer.sim.faults). Each cell runs every strategy
-N times through the benchmark's executor (`explorer.experiments.benchmark.run_jobs`: a spawn process
-pool with one BLAS thread per worker, seeds config.seed … config.seed + N − 1, the same
-world as `ugw benchmark`), with `FaultRun` as the run function: it builds the run, applies
-the scenario to its configuration and its seams, and runs it. A run that raises anything
-is caught inside the job and comes back as a `CrashedRun` (its trace so far, stop reason
-"crash: <traceback>"), so one crash never stops the campaign; the crash is counted and its
-text goes to crashes.log.
-
-Per (scenario, strength, strategy) the table row holds: runs, crashes, margin_violations
-(runs whose smallest true sensor-to-edge distance is below SAFETY_DISTANCE_M = 5 cm), the
-smallest such distance over the runs, the median final coverage and error coverage, and
-how the runs ended ({stop reason: count}, "crash" for crashes).
+A cell is a fault scenario at one strength (explorer.sim.faults). Each cell runs every
+strategy N times through the benchmark's executor (`explorer.experiments.benchmark.run_jobs`:
+a spawn process pool with one BLAS thread per worker, seeds config.seed … config.seed + N − 1,
+the same world as `ugw benchmark`), with `FaultRun` as the run function: it builds the run,
+applies the scenario to its configuration and its seams, and runs it. A run that raises
+anything is caught inside the job and comes back as a `CrashedRun` (its trace so far, stop
+reason "crash: <traceback>"), so one crash never stops the campaign; the crash is counted and
+its text goes to crashes.log. `summarize` gives the table row of each scenario, strength and
+strategy.
 """
 
 from __future__ import annotations
@@ -28,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from explorer.experiments.benchmark import SAFETY_DISTANCE_M, RunRecord, check_jobs, run_jobs
-from explorer.sim.faults import SCENARIOS, configure, inject, scenario
+from explorer.sim.faults import SCENARIOS, FaultWrap, configure, scenario
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
 
@@ -81,21 +77,21 @@ class FaultRun:
     strength: float
 
     def __call__(self, config: Config) -> Any:
-        from explorer.engine.loop import ExplorationRun
+        from explorer.sim.run import build, result_of
 
         run = None
         try:
-            run = ExplorationRun(configure(config, self.scenario, self.strength), None, None)
-            inject(run, self.scenario, self.strength, config.seed)
-            return run.run(False)
+            wrap = FaultWrap(self.scenario, self.strength, config.seed)
+            run = build(configure(config, self.scenario, self.strength), wrap=wrap)
+            return result_of(run, run.explorer.run())
         except Exception:  # noqa: BLE001 — a crash is counted by the campaign, never raised
             text = f"{CRASH}: {traceback.format_exc()}"
             if run is None:
                 return CrashedRun([], [], [], float("nan"), text, 0)
-            t = run.trace
-            return CrashedRun(list(t["distance_m"]), list(t["coverage"]),
-                              list(t["error_coverage"]), float(run.min_edge), text,
-                              len(t["distance_m"]))
+            log, world = run.explorer.log, run.world
+            return CrashedRun(list(log.distance_m), list(world.coverage),
+                              list(world.error_coverage), float(world.min_edge), text,
+                              len(log.distance_m))
 
 
 @dataclass
@@ -152,7 +148,13 @@ def run_campaign(config: Config, cells: Sequence[Cell], strategies: Sequence[str
 
 
 def summarize(cell: Cell, strategy: str, records: Sequence[RunRecord]) -> dict[str, Any]:
-    """The stress.json row of one cell and strategy (module docstring)."""
+    """The stress.json row of one cell and strategy.
+
+    Per (scenario, strength, strategy) the row holds: runs, crashes, margin_violations (runs
+    whose smallest true sensor-to-edge distance is below SAFETY_DISTANCE_M = 5 cm), the
+    smallest such distance over the runs, the median final coverage and error coverage, and
+    how the runs ended ({stop reason: count}, "crash" for crashes).
+    """
     rows = [r for r in records if r.strategy == strategy]
     ended: dict[str, int] = {}
     for r in rows:

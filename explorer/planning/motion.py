@@ -225,7 +225,7 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     target = int(np.argmin(gap))
     if target == start_id:
         # a thin safe strip (a sensor held near an edge) has no coarse cell; the fine grid
-        # may still connect it (factor-graph seed 2 stopped at 50 % for want of this)
+        # may still connect it (see docs/decisions.md)
         return None if coarsen == 1 else plan_path(safe, spec, s, g, 1, tail)
     chain = [target]
     while chain[-1] != start_id:

@@ -1,79 +1,29 @@
-"""Path-gain planner: expected coverage gathered ALONG the way, with a two-goal lookahead.
+"""Path-gain planner: expected coverage gathered along the way, with a two-goal lookahead.
 
-The thesis utility (eq. 3.16) scores a frontier point p_k by the gain of one measurement at
-p_k. The robot, however, measures every Δ along its path, and every measurement at q labels
-(roughly) the disk of radius D(q) around q, D the distance to the nearest edge. This
-strategy scores a sensor path by the area it is expected to add to the in-plate region,
-counted once (union of disks), per metre travelled:
+The thesis utility (eq. 3.16) scores a frontier point by one measurement there; the robot,
+however, measures every Δ along its path, and a measurement at q labels about the disk of
+radius D(q), D the distance to the nearest edge. This strategy scores a path by the area it
+is expected to add to the in-plate region, counted once, per metre (docs/planner.md):
 
     q_m = s + min(mΔ', L) u,  m = 1 … ⌈L/Δ'⌉                  samples along s → g (length L)
     r_m = max(D_M̂(q_m) − ε, 0)                                expected disk radius from M̂
     A(path) = Σ_c a_c w_c · 1[∃m: |c − q_m| ≤ r_m]            expected new area (union)
     J(g_1, g_2) = A(s → g_1 → g_2) / (L_1 + L_2 + κ(|Δψ_0| + |Δψ_1|) + L_0 + μ D_go)
 
-- w_c = 1 for cells not yet labelled in-plate and not known to be outside (the grid value
-  lies in [δ_w, p_out]), 0 otherwise; a_c is the cell area. The grid is pooled into
-  `pool` × `pool` blocks (a block counts its unlabelled fine cells), so that the union test
-  runs on a few thousand blocks.
-- ε shrinks the disks for the inverse sensor model, whose free-space evidence fades within
-  about 2σ of d* (eq. 3.7), and for the echo bias.
-- g_1 is one of the valid candidates (the only goals the loop will drive to); g_2 ranges over
-  a lattice of points inside M̂ at least ρ_2 from its edges (a look-ahead only: it is never
-  driven to unless it becomes a candidate). g_2 may also be "none" (J = A(s → g_1)/(L_1 +
-  L_0)). Only the `top_k` first goals by the one-goal score are extended.
-- κ [m/rad] is a turning penalty: Δψ_0 is the angle between the last direction of travel
-  and s → g_1, Δψ_1 the angle at g_1. It also acts as goal hysteresis (keeping the heading
-  is cheaper than flip-flopping); on top of it, a candidate within `hysteresis_radius` of
-  the previous goal has its score multiplied by (1 + η).
-- L_0 keeps the rate finite for very short paths (a detour of a few centimetres with a
-  little gain must not beat a long, rich path).
-- D_go is the area-weighted mean distance from the path's end to the area it leaves
-  unlabelled: a path that leaves a pocket behind pays μ per metre of the way back. The
-  one-goal option (J = A(s → g_1)/(L_1 + L_0 + μ D_go(g_1))) pays it too, so that the
-  two-goal paths compete with it on the same terms.
-- Remembered sides: during the first `memory` of travel the gain is computed on M̂ with
-  every side pushed out to the farthest position a parallel side of an earlier estimate had
-  (at the start the estimate flips between the true plate and a square whose unheard sides
-  hug the known region; the planner keeps aiming at the larger one).
-- Unheard sides: during the same `memory`, a side of M̂ that fewer than `heard_count`
-  mapped echoes explain (|D_k(q_i) − d_i| < `heard_tolerance`, `side_support`) is pushed
-  out by `optimism` for the gain. Such a side only hugs the known region, so the plate may
-  go on beyond it; the sides the echoes keep touching are where it ends. After a move has
-  shown which pair of a square M̂ is real, this is what sends the sensor along the other
-  axis instead of into a corner of the square.
-- Resolving which side was heard: while the sensor sits midway between two opposite sides
-  of M̂ (`ambiguous_axes`) during the first `resolve_limit` of travel, the candidate that
-  moves it farthest across the pairs is taken (plus half its depth in M̂, minus a
-  heading-change penalty); then the first echoes show which of the two sides is real. A
-  pair counts only while M̂ is a square (sides within `resolve_square`) or the sensor has
-  not yet moved `resolve_span` across it: between two sides that were both heard from
-  different places there is nothing to resolve. During the `opening` the move goes across
-  every pair at once (the diagonal away from a start corner); later, with both pairs of a
-  square M̂ ambiguous, it goes along ONE axis: a diagonal move keeps the sensor on the
-  square's diagonal, where an echo from one unheard side fits the other just as well, and
-  settles nothing. After a one-axis move the loop is asked to replan within
-  `resolve_replan` (`replan_step`, read by the loop instead of s_exp): a few echoes settle
-  the pair, and a wrong guess then costs centimetres, not a 20 cm leg. The turn in the
-  resolving score is measured from the heading the robot was set down with
-  (PlanningContext.heading at the first plan): facing into the plate, it picks the inward
-  diagonal of the four the first echo cannot tell apart.
-
-The straight segment s → g_1 stands for the loop's safe path (it is straight whenever the
-straight segment is clear); the strategy only ranks candidates, and the loop still plans
-and re-checks every motion through the in-plate region, so all safety properties of the
-candidates (radius grid ≥ ρ, approachability) and of the motion layer are kept.
-Before the first estimate M̂ the thesis utility (without M̂) decides. All sums over cells are numpy
-broadcasts; the only Python loop runs over the samples along the paths.
+g_1 ranges over the valid candidates, g_2 over a lattice inside M̂ (or none). Early in the
+run M̂'s sides are remembered and unheard sides pushed out, and a sensor midway between two
+opposite sides first moves across them (`PathGainStrategy.choose`). The loop still plans
+and re-checks every motion, so all safety properties of the candidates are kept.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from explorer.planning.strategies import STRATEGIES, PlanningContext, utilities
+from explorer.planning.strategies import STRATEGIES, PlanningContext, Strategy, utilities
 from explorer.planning.utility import argmax_random_tie
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
@@ -229,11 +179,10 @@ def _angle(u: FloatArray, v: FloatArray) -> FloatArray:
     return np.abs(np.arctan2(cross, dot))
 
 
-@dataclass
-class PathGainStrategy:
-    """Expected union coverage along a two-goal path per metre (module docstring)."""
+@dataclass(frozen=True)
+class PathGainParams:
+    """Tunables of the path-gain planner, the ``[strategy.pathgain]`` table (module docstring)."""
 
-    alpha: float = 0.7                 # α of the thesis utility in the fallbacks
     step: float = 0.04                 # Δ' between gain samples along a path [m]
     shrink: float = 0.04               # ε [m]
     pool: int = 3                      # cells per block side for the union test
@@ -259,155 +208,196 @@ class PathGainStrategy:
     heard_count: int = 3               # echoes a side of M̂ must explain to count as heard
     heard_tolerance: float = 0.02      # [m] an echo explains a side within this
     optimism: float = 0.4              # [m] unheard sides pushed out for the gain, during memory
-    name: str = "pathgain"
-    multi_step: bool = True
-    _last_sensor: FloatArray | None = field(default=None, repr=False)
-    _last_goal: FloatArray | None = field(default=None, repr=False)
-    _heading: FloatArray | None = field(default=None, repr=False)
-    _placement: FloatArray | None = field(default=None, repr=False)
-    _travelled: float = field(default=0.0, repr=False)
-    _seen: list[FloatArray] = field(default_factory=list, repr=False)
-    _sides: list[tuple[FloatArray, FloatArray]] = field(default_factory=list, repr=False)
-    replan_step: float | None = field(default=None, repr=False)   # read by the loop
 
-    def scores(self, context: PlanningContext) -> FloatArray:
-        """J of every candidate (max over its second goals); needs context.plate_estimate."""
+
+@dataclass(frozen=True)
+class _Memory:
+    """What the planner remembers of the run at one replan (`PathGainStrategy.recall`)."""
+
+    travelled: float                   # sensor travel between the replans so far [m]
+    heading: FloatArray | None         # last direction of travel (the placement at first)
+    placement: FloatArray | None       # heading the robot was set down with
+    seen: FloatArray                   # (T, 2) sensor positions at the replans, this one last
+    axes: FloatArray                   # (A, 2) normals of the pairs still to resolve
+
+
+@STRATEGIES.register("pathgain", params=PathGainParams)
+class PathGainStrategy(Strategy):
+    """Expected union coverage along a two-goal path per metre (module docstring)."""
+
+    name = "pathgain"
+    multi_step = True
+
+    def __init__(self, params: PathGainParams | None = None, alpha: float = 0.7) -> None:
+        self.params = params if params is not None else PathGainParams()
+        self.alpha = alpha                 # α of the thesis utility in the fallbacks
+        self._last_sensor: FloatArray | None = None
+        self._last_goal: FloatArray | None = None
+        self._heading: FloatArray | None = None
+        self._placement: FloatArray | None = None
+        self._travelled = 0.0
+        self._seen: list[FloatArray] = []
+        self._sides: list[tuple[FloatArray, FloatArray]] = []
+
+    def scores(self, context: PlanningContext, heading: FloatArray | None = None) -> FloatArray:
+        """J of every candidate (max over its second goals), `heading` the last direction of
+        travel; needs context.plate_estimate."""
+        p = self.params
         plate = context.plate_estimate
         if plate is None:
             raise GeometryError("pathgain: no plate estimate yet")
         s = np.asarray(context.sensor_xy, dtype=float)
         cand = np.asarray(context.candidates, dtype=float)
-        cells = gain_cells(context.probability, context.spec, plate, self.pool)
+        cells = gain_cells(context.probability, context.spec, plate, p.pool)
         n = len(cand)
         len1 = np.hypot(*(cand - s).T)
         turn0 = np.zeros(n)
-        if self._heading is not None:
-            turn0 = _angle(self._heading[None, :], cand - s)
-        cost1 = len1 + self.turn_penalty * turn0 + self.base_length
+        if heading is not None:
+            turn0 = _angle(heading[None, :], cand - s)
+        cost1 = len1 + p.turn_penalty * turn0 + p.base_length
         one = np.repeat(s[None, :], n, axis=0)
-        first = swept_cells(cells.xy, one, cand, plate, self.step, self.shrink)   # (N, C)
+        first = swept_cells(cells.xy, one, cand, plate, p.step, p.shrink)   # (N, C)
         gain1 = first.astype(float) @ cells.area
-        go1 = (self.cost_to_go * _mean_distance_left(cells, first, cand)
-               if self.cost_to_go > 0.0 else 0.0)
+        go1 = (p.cost_to_go * _mean_distance_left(cells, first, cand)
+               if p.cost_to_go > 0.0 else 0.0)
         score = gain1 / (cost1 + go1)
-        lattice = lookahead_points(plate, self.lattice_clearance, self.lattice_spacing)
-        if len(lattice) and self.top_k > 0 and n > 0:
-            top = np.argsort(-score, kind="stable")[:self.top_k]
+        lattice = lookahead_points(plate, p.lattice_clearance, p.lattice_spacing)
+        if len(lattice) and p.top_k > 0 and n > 0:
+            top = np.argsort(-score, kind="stable")[:p.top_k]
             g1 = cand[top]                                                   # (K, 2)
             seg = lattice[None, :, :] - g1[:, None, :]                       # (K, G, 2)
             len2 = np.hypot(seg[..., 0], seg[..., 1])
-            ok = (len2 <= self.horizon) & (len2 > self.step)
+            ok = (len2 <= p.horizon) & (len2 > p.step)
             kk, gg = np.nonzero(ok)
             if kk.size:
                 starts, ends = g1[kk], lattice[gg]
                 turn1 = _angle((g1 - s)[kk], ends - starts)
-                both = swept_cells(cells.xy, starts, ends, plate, self.step, self.shrink,
+                both = swept_cells(cells.xy, starts, ends, plate, p.step, p.shrink,
                                    covered=first[top][kk])
                 gain2 = both.astype(float) @ cells.area
-                cost2 = (cost1[top][kk] + len2[kk, gg] + self.turn_penalty * turn1)
-                if self.cost_to_go > 0.0:
-                    cost2 = cost2 + self.cost_to_go * _mean_distance_left(cells, both, ends)
+                cost2 = (cost1[top][kk] + len2[kk, gg] + p.turn_penalty * turn1)
+                if p.cost_to_go > 0.0:
+                    cost2 = cost2 + p.cost_to_go * _mean_distance_left(cells, both, ends)
                 best = np.full(len(top), -np.inf)
                 np.maximum.at(best, kk, gain2 / cost2)
                 score[top] = np.maximum(score[top], best)
         if self._last_goal is not None:
-            near = np.hypot(*(cand - self._last_goal).T) <= self.hysteresis_radius
-            score = np.where(near, score * (1.0 + self.hysteresis), score)
+            near = np.hypot(*(cand - self._last_goal).T) <= p.hysteresis_radius
+            score = np.where(near, score * (1.0 + p.hysteresis), score)
         return score
 
-    def remembered(self, plate: Plate) -> Plate:
+    def remembered(self, plate: Plate, memory: _Memory) -> Plate:
         """M̂ for the gain: during the first `memory` of travel, every side pushed out to the
         farthest position a parallel side (within 3°) had in the estimates of the earlier
-        gain replans (those of the resolving moves are not stored)."""
-        if self._travelled >= self.memory:
+        gain replans and this one (those of the resolving moves are not stored)."""
+        if memory.travelled >= self.params.memory:
             return plate
         r, theta = plate.lines
-        self._sides.append((r.copy(), theta.copy()))
         out = r.copy()
-        for r_old, t_old in self._sides:
+        for r_old, t_old in [*self._sides, (r, theta)]:
             gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - t_old[None, :]))))
             far = np.where(gap < np.deg2rad(3.0), r_old[None, :], -np.inf).max(axis=1)
             out = np.maximum(out, far)
         return _with_sides(plate, out)
 
-    def optimistic(self, plate: Plate, echoes: FloatArray | None) -> Plate:
+    def optimistic(self, plate: Plate, echoes: FloatArray | None, memory: _Memory) -> Plate:
         """M̂ for the gain: during the first `memory` of travel, every side that fewer than
         `heard_count` mapped echoes explain (`side_support`) pushed out by `optimism`. An
         unheard side only hugs the known region (the estimate has nothing beyond it), so
         the plate may well go on there; a side that many echoes touch is where it ends."""
-        if self._travelled >= self.memory or echoes is None or self.optimism <= 0.0:
+        p = self.params
+        if memory.travelled >= p.memory or echoes is None or p.optimism <= 0.0:
             return plate
-        unheard = side_support(plate, echoes, self.heard_tolerance) < self.heard_count
-        return _with_sides(plate, plate.lines[0] + self.optimism * unheard)
+        unheard = side_support(plate, echoes, p.heard_tolerance) < p.heard_count
+        return _with_sides(plate, plate.lines[0] + p.optimism * unheard)
 
-    def ambiguous(self, plate: Plate, s: FloatArray) -> FloatArray:
+    def ambiguous(self, plate: Plate, s: FloatArray, travelled: float,
+                  seen: FloatArray) -> FloatArray:
         """Normals (A, 2) of the pairs still to resolve: `ambiguous_axes`, during the first
         `resolve_limit` of travel; unless M̂ is a square, only the pairs across which the
-        sensor (at its replans) has moved less than `resolve_span`."""
-        if self._travelled >= self.resolve_limit:
+        sensor (at its replans, `seen`) has moved less than `resolve_span`."""
+        p = self.params
+        if travelled >= p.resolve_limit:
             return np.zeros((0, 2))
-        axes = ambiguous_axes(plate, s, self.resolve_tolerance)
+        axes = ambiguous_axes(plate, s, p.resolve_tolerance)
         r, _ = plate.lines
-        if len(axes) and abs((r[0] + r[2]) - (r[1] + r[3])) >= self.resolve_square:
-            proj = np.asarray(self._seen) @ axes.T                           # (T, A)
-            axes = axes[np.ptp(proj, axis=0) < self.resolve_span]
+        if len(axes) and abs((r[0] + r[2]) - (r[1] + r[3])) >= p.resolve_square:
+            proj = seen @ axes.T                                             # (T, A)
+            axes = axes[np.ptp(proj, axis=0) < p.resolve_span]
         return axes
 
-    def across(self, moves: FloatArray, axes: FloatArray) -> FloatArray:
+    def across(self, moves: FloatArray, axes: FloatArray, travelled: float) -> FloatArray:
         """How far each move (N, 2) goes across the ambiguous pairs (A, 2): across every
         pair at once (min) during the `opening` or for one pair; later, with two pairs,
         along one axis (max − min)."""
         proj = np.abs(moves @ axes.T)                                        # (N, A)
-        if len(axes) > 1 and self._travelled >= self.opening:
+        if len(axes) > 1 and travelled >= self.params.opening:
             return proj.max(axis=1) - proj.min(axis=1)
         return proj.min(axis=1)
+
+    def recall(self, context: PlanningContext) -> _Memory:
+        """The run as remembered at this replan, without changing the memory: travel and
+        heading up to the sensor now, the placement heading at the first plan."""
+        s = np.asarray(context.sensor_xy, dtype=float)
+        placement, heading = self._placement, self._heading
+        if placement is None and context.heading is not None:
+            placement = np.array([np.cos(context.heading), np.sin(context.heading)])
+            heading = placement
+        travelled = self._travelled
+        if self._last_sensor is not None:
+            move = s - self._last_sensor
+            travelled += float(np.hypot(*move))
+            if np.hypot(*move) > 1e-3:
+                heading = move
+        seen = np.array([*self._seen, s])
+        plate = context.plate_estimate
+        axes = np.zeros((0, 2)) if plate is None else self.ambiguous(plate, s, travelled, seen)
+        return _Memory(travelled, heading, placement, seen, axes)
 
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         """Index of the next goal: thesis utility without M̂ before the first estimate, the
         resolving move while the sensor is midway between opposite sides, else argmax J
         (the thesis utility with M̂ when no path is expected to gain anything)."""
+        memory = self.recall(context)
         s = np.asarray(context.sensor_xy, dtype=float)
-        if self._placement is None and context.heading is not None:
-            self._placement = np.array([np.cos(context.heading), np.sin(context.heading)])
-            self._heading = self._placement
-        if self._last_sensor is not None:
-            move = s - self._last_sensor
-            self._travelled += float(np.hypot(*move))
-            if np.hypot(*move) > 1e-3:
-                self._heading = move
+        plate = context.plate_estimate
+        if plate is None:
+            return argmax_random_tie(utilities(context, None, self.alpha), rng)
+        if len(memory.axes):
+            across = self.across(np.asarray(context.candidates, dtype=float) - s, memory.axes,
+                                 memory.travelled)
+            depth = plate.signed_distance(context.candidates)
+            turn = (np.zeros(len(depth)) if memory.placement is None
+                    else _angle(memory.placement[None, :], context.candidates - s))
+            return argmax_random_tie(across + self.params.resolve_depth * depth
+                                     - self.params.resolve_turn * turn, rng)
+        cand = context.candidates
+        idx = np.arange(len(cand))
+        if len(cand) > self.params.max_candidates:
+            idx = np.linspace(0, len(cand) - 1, self.params.max_candidates).round().astype(int)
+            idx = np.unique(idx)
+        gain_plate = self.optimistic(self.remembered(plate, memory), context.echoes, memory)
+        sub = PlanningContext(cand[idx], s, context.probability, context.spec, gain_plate)
+        score = self.scores(sub, memory.heading)
+        if not np.any(score > 0):
+            return argmax_random_tie(utilities(context, context.plate_estimate, self.alpha), rng)
+        return int(idx[argmax_random_tie(score, rng)])
+
+    def accept(self, context: PlanningContext, index: int) -> None:
+        """Remember this replan: travel, heading, sensor position, M̂'s sides (gain replans
+        during `memory`), the goal (for the hysteresis) and an early replan after a one-axis
+        resolving move (`replan_step`: a few echoes settle the pair)."""
+        memory = self.recall(context)
+        s = np.asarray(context.sensor_xy, dtype=float)
+        self._placement, self._heading = memory.placement, memory.heading
+        self._travelled = memory.travelled
         self._last_sensor = s.copy()
         self._seen.append(s.copy())
         plate = context.plate_estimate
-        axes = np.zeros((0, 2)) if plate is None else self.ambiguous(plate, s)
-        # a move along one axis settles the pair within a few measurements: replan soon
-        self.replan_step = (self.resolve_replan if len(axes) and self._travelled >= self.opening
+        if plate is not None and not len(memory.axes) and memory.travelled < self.params.memory:
+            r, theta = plate.lines
+            self._sides.append((r.copy(), theta.copy()))
+        self.replan_step = (self.params.resolve_replan
+                            if len(memory.axes) and memory.travelled >= self.params.opening
                             else None)
-        if plate is None:
-            k = argmax_random_tie(utilities(context, None, self.alpha), rng)
-        elif len(axes):
-            across = self.across(np.asarray(context.candidates, dtype=float) - s, axes)
-            depth = plate.signed_distance(context.candidates)
-            turn = (np.zeros(len(depth)) if self._placement is None
-                    else _angle(self._placement[None, :], context.candidates - s))
-            k = argmax_random_tie(across + self.resolve_depth * depth - self.resolve_turn * turn,
-                                  rng)
-        else:
-            cand = context.candidates
-            idx = np.arange(len(cand))
-            if len(cand) > self.max_candidates:
-                idx = np.linspace(0, len(cand) - 1, self.max_candidates).round().astype(int)
-                idx = np.unique(idx)
-            sub = PlanningContext(cand[idx], s, context.probability, context.spec,
-                                  self.optimistic(self.remembered(plate), context.echoes),
-                                  context.plate_true)
-            score = self.scores(sub)
-            if not np.any(score > 0):
-                k = argmax_random_tie(utilities(context, context.plate_estimate, self.alpha),
-                                      rng)
-            else:
-                k = int(idx[argmax_random_tie(score, rng)])
-        self._last_goal = np.asarray(context.candidates[k], dtype=float).copy()
-        return k
-
-
-STRATEGIES["pathgain"] = PathGainStrategy
+        self._last_goal = np.asarray(context.candidates[index], dtype=float).copy()

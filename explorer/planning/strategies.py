@@ -1,83 +1,99 @@
-"""Goal selection among the valid frontier points: the proposed method and its baselines.
+"""Goal selection among the valid frontier points: the strategy contract, the thesis method
+and its baselines (thesis sec. 3.1.4–3.1.6).
 
-A strategy is anything with a ``name``, a ``multi_step`` flag and ``choose(context, rng)``;
-register a new one in `STRATEGIES` (or pass an instance to the loop) to try an idea.
-
-- ``proposed``: the utility of eqs. 3.13-3.17 with the estimated plate M̂ (sec. 3.1.4).
-- ``prior``: the same utility with the true plate in place of M̂ (the thesis' upper bound).
+- ``proposed``: argmax of the utility of eqs. 3.13–3.17 with the estimated plate M̂.
+- ``prior``: the same utility with a prior map of the plate in place of M̂ (the thesis'
+  upper bound; in simulation the world hands over the true plate).
 - ``closest``: the classic frontier method, the closest valid point.
 - ``random``: a uniformly random valid point.
 
-``multi_step`` strategies replan after every s_exp of travel (sec. 3.1.5); the others travel
-to their goal as in the thesis' comparison, re-checking only its validity on the way. A
-multi-step strategy may ask for an earlier replan after a goal it chose by setting a
-``replan_step`` attribute [m] (`replan_distance`); None keeps s_exp.
+A strategy subclasses `Strategy` and registers itself in `STRATEGIES`; its tunables are a
+parameter dataclass, read from the ``[strategy.<name>]`` table of the configuration.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from explorer.planning.utility import argmax_random_tie, gain_radius, information_gain, utility
-from ugw_slam.core.config import ExplorerConfig
+from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import Plate
+from ugw_slam.core.registry import Registry
 from ugw_slam.mapping.grid import GridSpec
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class PlanningContext:
-    """What a strategy may look at when it picks the next goal."""
+    """What a strategy may look at when it picks the next goal: beliefs only, no truth."""
 
-    candidates: NDArray[np.float64]     # (N, 2) valid frontier points, N ≥ 1
-    sensor_xy: NDArray[np.float64]      # (2,) current (estimated) sensor position
-    probability: NDArray[np.float64]    # (ny, nx) grid value, 0.5 = unknown
+    candidates: FloatArray              # (N, 2) valid frontier points, N ≥ 1
+    sensor_xy: FloatArray               # (2,) current (estimated) sensor position
+    probability: FloatArray             # (ny, nx) grid value, 0.5 = unknown
     spec: GridSpec
     plate_estimate: Plate | None        # M̂, None before the first estimate
-    plate_true: Plate | None = None     # only simulation knows it (used by "prior")
     heading: float | None = None        # robot heading estimate [rad] (tracker or backend)
-    echoes: NDArray[np.float64] | None = None  # (T, 3) x, y, first echo of the mapped echoes
+    echoes: FloatArray | None = None    # (T, 3) x, y, first echo of the mapped echoes
 
-    def distances(self) -> NDArray[np.float64]:
+    def distances(self) -> FloatArray:
         """Euclidean distance d(p_k) from the sensor to every candidate."""
         return np.hypot(*(self.candidates - self.sensor_xy[None, :]).T)
 
 
-@runtime_checkable
-class Strategy(Protocol):
-    name: str
-    multi_step: bool
+class Strategy(ABC):
+    """Picks the next goal among the valid frontier points.
 
+    `choose` has no side effects (the engine may ask again after setting a goal aside);
+    `accept` is called once for every plan the engine can drive (a safe path exists) and
+    is where a strategy with memory updates it. `multi_step` strategies are replanned after
+    every s_exp of travel (sec. 3.1.5), or after `replan_step` [m] when they set one.
+    """
+
+    name: str = ""
+    multi_step: bool = False
+    replan_step: float | None = None
+
+    @abstractmethod
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         """Index into ``context.candidates`` of the next goal."""
-        ...
+
+    def accept(self, context: PlanningContext, index: int) -> None:  # noqa: B027
+        """The engine drives to candidate `index` of `context` (no memory by default)."""
 
 
-def replan_distance(strategy: object, s_exp: float) -> float:
+#: the strategies a configuration may name (explorer.strategy); filled by `register`
+STRATEGIES: Registry[Strategy] = Registry("strategy", "explorer.strategy")
+
+
+def replan_distance(strategy: Strategy, s_exp: float) -> float:
     """Travel before the next timed replan: the strategy's ``replan_step`` when it set one
     (smaller than s_exp), else s_exp (sec. 3.1.5)."""
-    step = getattr(strategy, "replan_step", None)
+    step = strategy.replan_step
     return s_exp if step is None else min(float(step), s_exp)
 
 
-def utilities(context: PlanningContext, plate: Plate | None, alpha: float) -> NDArray:
-    """U(p_k, M) of every candidate for a given plate M (eqs. 3.13-3.16)."""
+def utilities(context: PlanningContext, plate: Plate | None, alpha: float) -> FloatArray:
+    """U(p_k, M) of every candidate for a given plate M (eqs. 3.13–3.16)."""
     radii = gain_radius(context.candidates, plate)
     gain = information_gain(context.probability, context.spec, context.candidates, radii)
     return utility(context.distances(), gain, alpha)
 
 
-@dataclass
-class ProposedStrategy:
+@STRATEGIES.register("proposed")
+class ProposedStrategy(Strategy):
     """The thesis method: argmax of the utility with the estimated plate (eq. 3.17)."""
 
-    alpha: float = 0.7
-    name: str = "proposed"
-    multi_step: bool = True
+    name = "proposed"
+    multi_step = True
+
+    def __init__(self, alpha: float = 0.7) -> None:
+        self.alpha = alpha
 
     def plate(self, context: PlanningContext) -> Plate | None:
         """The plate M whose nearest-edge distances size the expected view (eq. 3.13)."""
@@ -87,59 +103,53 @@ class ProposedStrategy:
         return argmax_random_tie(utilities(context, self.plate(context), self.alpha), rng)
 
 
-@dataclass
+@STRATEGIES.register("prior")
 class PriorStrategy(ProposedStrategy):
-    """The proposed utility with the true plate in place of M̂ (simulation only)."""
+    """The proposed utility with a prior map of the plate in place of M̂."""
 
-    name: str = "prior"
+    name = "prior"
+
+    def __init__(self, prior: Plate, alpha: float = 0.7) -> None:
+        super().__init__(alpha)
+        self.prior = prior
 
     def plate(self, context: PlanningContext) -> Plate | None:
-        if context.plate_true is None:
-            raise ConfigError("explorer.strategy = 'prior' needs the true plate (simulation)")
-        return context.plate_true
+        return self.prior
 
 
-@dataclass
-class ClosestStrategy:
+@STRATEGIES.register("closest")
+class ClosestStrategy(Strategy):
     """Classic frontier exploration: the closest valid frontier point."""
 
-    name: str = "closest"
-    multi_step: bool = False
+    name = "closest"
 
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         return argmax_random_tie(-context.distances(), rng)
 
 
-@dataclass
-class RandomStrategy:
+@STRATEGIES.register("random")
+class RandomStrategy(Strategy):
     """A valid frontier point drawn uniformly with the run's generator."""
 
-    name: str = "random"
-    multi_step: bool = False
+    name = "random"
 
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:
         return int(rng.integers(len(context.candidates)))
 
 
-#: name -> strategy class; each class is built by `make_strategy` from the explorer section.
-STRATEGIES: dict[str, type] = {
-    "proposed": ProposedStrategy,
-    "closest": ClosestStrategy,
-    "random": RandomStrategy,
-    "prior": PriorStrategy,
-}
-
-
-def make_strategy(name: str, config: ExplorerConfig | None = None) -> Strategy:
-    """Build the strategy registered under `name`; α comes from the explorer config."""
-    if name not in STRATEGIES:
-        raise ConfigError(f"explorer.strategy: unknown strategy {name!r} "
-                          f"(known: {', '.join(STRATEGIES)})")
-    cls = STRATEGIES[name]
-    config = config if config is not None else ExplorerConfig()
-    fields = getattr(cls, "__dataclass_fields__", {})
-    return cls(alpha=config.alpha) if "alpha" in fields else cls()
-
-# Strategies beyond the thesis live in their own modules and add themselves to STRATEGIES;
-# they import this module, so they are imported last.
-import explorer.planning.pathgain  # noqa: E402, F401, I001
+def make_strategy(name: str, config: Config | None = None, *,
+                  prior: Plate | None = None) -> Strategy:
+    """Build the strategy registered under `name`: α from explorer.alpha, its tunables from
+    the ``[strategy.<name>]`` table, and for ``prior`` the prior map of the plate."""
+    config = config if config is not None else Config()
+    component = STRATEGIES.get(name)
+    alpha = config.explorer.alpha
+    if component.factory is PriorStrategy:
+        if prior is None:
+            raise ConfigError("explorer.strategy: 'prior' needs a prior map of the plate "
+                              "(in simulation the world gives the true plate)")
+        return PriorStrategy(prior, alpha)
+    if component.params is None:
+        factory = component.factory
+        return factory(alpha) if issubclass(factory, ProposedStrategy) else factory()
+    return component.factory(config.component("strategy", name), alpha)

@@ -1,28 +1,11 @@
-"""Named, seeded fault injectors for the exploration loop (issue 8; beyond the thesis).
+"""Named, seeded fault injectors for the simulated exploration (beyond the thesis).
 
-Each scenario has one strength parameter and perturbs one part of an `ExplorationRun`
-(explorer/engine/loop.py) after it is built, through the run's seams, without copying the loop:
-
-| scenario       | strength                          | seam                                       |
-|----------------|-----------------------------------|--------------------------------------------|
-| none           | —                                 | nothing (the baseline)                     |
-| outlier_long   | share p of first echoes           | run.pipeline: d* → d + U(5, 50) cm         |
-| outlier_short  | share p of first echoes           | run.pipeline: d* → d · U(0.3, 0.9)         |
-| dropped_echo   | share p of first echoes           | run.pipeline: d* → None                    |
-| tag_noise      | position std [m]                  | run.tracked_sensor: + N(0, std²) per axis  |
-| tag_dropout    | share p of readings               | run.tracked_sensor: LOST (NaN)             |
-| tag_jump       | share p of readings               | run.tracked_sensor: moved U(5, 20) cm      |
-| daq_timeout    | share p of acquisition attempts   | run.acquire raises HardwareError           |
-| daq_nan        | share p of records                | run.acquire: a run of 1-64 NaN samples     |
-| wheel_slip     | slip std, share of the motion     | config robot.slip_noise                    |
-| model_mismatch | relative velocity error ε         | config simulation.velocity_scale = 1 − ε   |
-
-d is the true distance from the sensor to the nearest edge (the ideal d*), so an outlier is
-wrong by construction, also where the detector saw no echo. Only d* is replaced: z'(r) and
-z(r), and so the beamforming map, still hold the true echoes (the detector's failure mode).
-ε > 0 makes the true waves slower than the pipeline's model, so echoes are overestimated by
-the share ε: the unsafe direction. Every injector draws from its own generator, seeded from
-the run seed and the scenario name, and counts its draws and its hits.
+Each scenario (`SCENARIOS`) has one strength parameter and wraps one raw part of a simulated
+run (explorer.sim.run.RawParts: the pipeline, the tracker or the record) before the engine is
+wired, without touching the engine (`FaultWrap`, whose docstring has the table of scenarios);
+wheel_slip and model_mismatch change the run's configuration instead (`configure`). Every
+injector draws from its own generator, seeded from the run seed and the scenario name, and
+counts its draws and its hits.
 """
 
 from __future__ import annotations
@@ -41,7 +24,9 @@ from ugw_slam.core.errors import ConfigError, HardwareError
 from ugw_slam.sensing.observation import EchoObservation
 
 if TYPE_CHECKING:
-    from explorer.engine.loop import ExplorationRun
+    from explorer.engine.localizers import Tracker
+    from explorer.sim.run import RawParts
+    from explorer.sim.world import SimulatedWorld
 
 FloatArray = NDArray[np.float64]
 
@@ -153,20 +138,24 @@ class EchoFault(Injector):
 
 
 class TagFault(Injector):
-    """A tracker reading with Gaussian noise (`kind` "noise", std = `strength`), LOST (NaN,
-    "dropout") or displaced by U(JUMP_RANGE) ("jump") with probability `strength`."""
+    """A tracker whose reading has Gaussian noise (`kind` "noise", std = `strength`), is
+    LOST (NaN, "dropout") or displaced by U(JUMP_RANGE) ("jump") with probability
+    `strength`; the heading passes through."""
 
-    def __init__(self, tracked: Callable[[], FloatArray], kind: str, strength: float,
+    def __init__(self, tracker: Tracker, kind: str, strength: float,
                  rng: np.random.Generator) -> None:
         super().__init__(1.0 if kind == "noise" else strength, rng)
         if kind not in ("noise", "dropout", "jump"):
             raise ConfigError(f"TagFault kind: must be noise, dropout or jump; got {kind!r}")
-        self.tracked = tracked
+        self.tracker = tracker
         self.kind = kind
         self.std = strength if kind == "noise" else 0.0
 
-    def __call__(self) -> FloatArray:
-        p = np.array(self.tracked(), dtype=float)
+    def heading(self) -> float:
+        return self.tracker.heading()
+
+    def sensor_xy(self) -> FloatArray:
+        p = np.array(self.tracker.sensor_xy(), dtype=float)
         if not self.fires():
             return p
         if self.kind == "noise":
@@ -211,25 +200,50 @@ def configure(config: Config, name: str, strength: float) -> Config:
     return config
 
 
-def inject(run: ExplorationRun, name: str, strength: float, seed: int) -> Injector | None:
-    """Wrap the part of `run` that scenario `name` perturbs (module table); returns the
-    injector (None for the configuration-level scenarios and the baseline)."""
-    value = scenario(name).check(strength)
-    rng = fault_rng(seed, name)
-    kind = name.partition("_")[2]
-    if name in ("outlier_long", "outlier_short", "dropped_echo"):
-        def true_distance() -> float:
-            return float(run.plate.signed_distance(run.robot.sensor_xy[None, :])[0])
+@dataclass
+class FaultWrap:
+    """Wraps the raw part of a simulated run that scenario `name` perturbs (table below);
+    `injector` is the wrapper it made, for its counts.
 
-        fault: Injector = EchoFault(run.pipeline, "drop" if name == "dropped_echo" else kind,
-                                    value, rng, true_distance)
-        run.pipeline = fault
-    elif name.startswith("tag_"):
-        fault = TagFault(run.tracked_sensor, kind, value, rng)
-        run.tracked_sensor = fault  # type: ignore[method-assign]
-    elif name.startswith("daq_"):
-        fault = DaqFault(run.acquire, kind, value, rng)
-        run.acquire = fault  # type: ignore[method-assign]
-    else:
-        return None
-    return fault
+    | scenario       | strength                        | part wrapped                             |
+    |----------------|---------------------------------|------------------------------------------|
+    | none           | —                               | nothing (the baseline)                   |
+    | outlier_long   | share p of first echoes         | pipeline: d* → d + U(5, 50) cm           |
+    | outlier_short  | share p of first echoes         | pipeline: d* → d · U(0.3, 0.9)           |
+    | dropped_echo   | share p of first echoes         | pipeline: d* → None                      |
+    | tag_noise      | position std [m]                | tracker: + N(0, std²) per axis           |
+    | tag_dropout    | share p of readings             | tracker: LOST (NaN)                      |
+    | tag_jump       | share p of readings             | tracker: moved U(5, 20) cm               |
+    | daq_timeout    | share p of acquisition attempts | record raises HardwareError              |
+    | daq_nan        | share p of records              | record: a run of 1-64 NaN samples        |
+    | wheel_slip     | slip std, share of the motion   | config robot.slip_noise                  |
+    | model_mismatch | relative velocity error ε       | config simulation.velocity_scale = 1 − ε |
+
+    d is the true distance from the sensor to the nearest edge (the ideal d*), so an outlier
+    is wrong by construction, also where the detector saw no echo. Only d* is replaced: z'(r)
+    and z(r), and so the beamforming map, still hold the true echoes (the detector's failure
+    mode). ε > 0 makes the true waves slower than the pipeline's model, so echoes are
+    overestimated by the share ε: the unsafe direction.
+    """
+
+    name: str
+    strength: float
+    seed: int
+    injector: Injector | None = None
+
+    def __call__(self, raw: RawParts, world: SimulatedWorld) -> RawParts:
+        value = scenario(self.name).check(self.strength)
+        rng = fault_rng(self.seed, self.name)
+        kind = self.name.partition("_")[2]
+        if self.name in ("outlier_long", "outlier_short", "dropped_echo"):
+            self.injector = EchoFault(raw.pipeline,
+                                      "drop" if self.name == "dropped_echo" else kind,
+                                      value, rng, world.true_distance)
+            return dataclasses.replace(raw, pipeline=self.injector)
+        if self.name.startswith("tag_"):
+            self.injector = TagFault(raw.tracker, kind, value, rng)
+            return dataclasses.replace(raw, tracker=self.injector)
+        if self.name.startswith("daq_"):
+            self.injector = DaqFault(raw.record, kind, value, rng)
+            return dataclasses.replace(raw, record=self.injector)
+        return raw

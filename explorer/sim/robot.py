@@ -3,32 +3,13 @@
 - `ParticleRobot`: the thesis' particle, the sensor is the robot (offset 0); it moves the
   sensor straight at the goal.
 - `UnicycleRobot`: a differential-drive body with the sensor at a fixed offset in the robot
-  frame (32 cm ahead on the lab robot). The sensor point is steered directly: with offset
-  (a, b), ṡ = J(θ)(v, ω) with det J = a, so for a ≠ 0 the wheel command that moves the
-  sensor straight at the goal is J⁻¹ u; it is scaled down as a whole to respect the speed and
-  turn-rate bounds, which keeps the sensor on the straight segment. Wheel slip multiplies the
-  executed v and ω by (1 + N(0, slip²)).
+  frame (32 cm ahead on the lab robot), the sensor point steered straight at the goal.
 
-Both integrate in small steps, return the true sensor positions they passed (the loop keeps
-the smallest true edge distance of the run) and report their true pose to a `PoseSource`,
-which may add Gaussian position noise (thesis mode: an external tracker), or their motion
-to a `WheelOdometry`, which reports drifting increments (SLAM mode: no tracker).
-
-Wheel-odometry model (`WheelOdometry`). A crawler's odometry error is mostly systematic (wheel
-radius, track width, a constant slip on the painted steel) with a small random part. For a
-true increment u = (dx, dy, dψ) of the rotation centre, ℓ = |(dx, dy)|, the report is
-
-    û = ((1 + b_s)·dx + ε_x, (1 + b_s)·dy + ε_y, dψ + b_ψ·ℓ + ε_ψ)
-
-with per-run biases drawn once, b_s ~ N(0, σ_t²) and b_ψ ~ N(0, σ_r²) [rad/m]
-(σ_t = backend.odometry_translation_noise, σ_r = backend.odometry_rotation_noise_deg_per_m),
-and per-increment noise whose variance grows linearly with the distance (a random walk in
-distance, independent of how often the robot reports): ε_x, ε_y ~ N(0, σ_t²·ℓ·ℓ_c),
-ε_ψ ~ N(0, σ_r²·ℓ·ℓ_c + (σ_turn·dψ)²), ℓ_c = SLIP_LENGTH, σ_turn =
-backend.odometry_turn_noise. Over a straight drive of length D the position error along the
-drive then has std σ_t·√(D² + D·ℓ_c) ≈ σ_t·D (5 % of the distance by default) and the heading
-error σ_r·√(D² + D·ℓ_c) ≈ σ_r·D (2°/m): the drift grows with distance, the heading part makes
-the position error grow quadratically, as a real crawler's does.
+Both integrate in small steps, return the true sensor positions they passed (the simulated
+world, explorer.sim.world, keeps the smallest true edge distance of the run) and report their
+true pose to a `SimulatedTracker`, which may add Gaussian position noise (thesis mode: an
+external tracker), or their motion to a `WheelOdometry`, which reports drifting increments
+(SLAM mode: no tracker; its docstring gives the error model).
 """
 
 from __future__ import annotations
@@ -42,11 +23,12 @@ from numpy.typing import ArrayLike, NDArray
 from ugw_slam.core.config import BackendConfig, RobotConfig
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import as_points, sensor_position, wrap_angle
-from ugw_slam.estimation.echo_model import between
+from ugw_slam.core.registry import Registry
+from ugw_slam.core.se2 import between
 
 FloatArray = NDArray[np.float64]
 
-#: correlation length ℓ_c of the random odometry error [m] (module docstring)
+#: correlation length ℓ_c of the random odometry error [m] (`WheelOdometry`)
 SLIP_LENGTH = 0.01
 
 
@@ -58,7 +40,9 @@ class Motion:
     sensor_path: FloatArray  # (M, 2), including the start and the end
 
 
-class Robot(Protocol):
+class RobotModel(Protocol):
+    """A simulated robot body (not the hardware `ugw_slam.io.adapters.base.Robot`)."""
+
     pose: FloatArray            # true (x, y, yaw) of the rotation centre
     sensor_offset: FloatArray   # (2,) in the robot frame
 
@@ -101,7 +85,13 @@ class ParticleRobot:
 
 @dataclass
 class UnicycleRobot:
-    """Differential drive with the sensor at `sensor_offset` (robot frame), bounded v, ω."""
+    """Differential drive with the sensor at `sensor_offset` (robot frame), bounded v, ω.
+
+    The sensor point is steered directly: with offset (a, b), ṡ = J(θ)(v, ω) with det J = a,
+    so for a ≠ 0 the wheel command that moves the sensor straight at the goal is J⁻¹ u; it is
+    scaled down as a whole to respect the speed and turn-rate bounds, which keeps the sensor
+    on the straight segment. Wheel slip multiplies the executed v and ω by (1 + N(0, slip²)).
+    """
 
     pose: FloatArray
     sensor_offset: FloatArray
@@ -169,26 +159,54 @@ class UnicycleRobot:
         return Motion(travelled, np.array(path))
 
 
+#: the simulated robots robot.kind may name; each is built by
+#: ``factory(config, sensor_xy, yaw)`` with its sensor at `sensor_xy`
+ROBOT_REGISTRY: Registry[RobotModel] = Registry("robot", "robot.kind")
+
+
 @dataclass
-class PoseSource:
-    """What the pose backend sees: the robot's true pose plus optional position noise."""
+class SimulatedTracker:
+    """The simulated external tracker: the robot's true pose plus optional position noise
+    drawn from `rng`, and the true heading (an AR tag gives the yaw with the position); not
+    the hardware `ugw_slam.io.adapters.base.PoseSource`."""
 
-    robot: Robot
+    robot: RobotModel
     noise: float = 0.0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
-    def pose(self, rng: np.random.Generator) -> FloatArray:
+    def pose(self) -> FloatArray:
         p = np.array(self.robot.pose, dtype=float)
         if self.noise > 0.0:
-            p[:2] += rng.normal(0.0, self.noise, 2)
+            p[:2] += self.rng.normal(0.0, self.noise, 2)
         return p
 
-    def sensor_xy(self, rng: np.random.Generator) -> FloatArray:
-        return sensor_position(self.pose(rng), self.robot.sensor_offset)
+    def sensor_xy(self) -> FloatArray:
+        return sensor_position(self.pose(), self.robot.sensor_offset)
+
+    def heading(self) -> float:
+        return float(self.robot.pose[2])
 
 
 class WheelOdometry:
-    """Drifting wheel odometry of one run (module docstring): per-run scale and heading
-    biases drawn from `rng` at construction, per-increment noise drawn in `increment`."""
+    """Drifting wheel odometry of one run: per-run scale and heading biases drawn from `rng`
+    at construction, per-increment noise drawn in `increment`.
+
+    A crawler's odometry error is mostly systematic (wheel radius, track width, a constant
+    slip on the painted steel) with a small random part. For a true increment
+    u = (dx, dy, dψ) of the rotation centre, ℓ = |(dx, dy)|, the report is
+
+        û = ((1 + b_s)·dx + ε_x, (1 + b_s)·dy + ε_y, dψ + b_ψ·ℓ + ε_ψ)
+
+    with per-run biases drawn once, b_s ~ N(0, σ_t²) and b_ψ ~ N(0, σ_r²) [rad/m]
+    (σ_t = backend.odometry_translation_noise, σ_r = backend.odometry_rotation_noise_deg_per_m),
+    and per-increment noise whose variance grows linearly with the distance (a random walk in
+    distance, independent of how often the robot reports): ε_x, ε_y ~ N(0, σ_t²·ℓ·ℓ_c),
+    ε_ψ ~ N(0, σ_r²·ℓ·ℓ_c + (σ_turn·dψ)²), ℓ_c = SLIP_LENGTH, σ_turn =
+    backend.odometry_turn_noise. Over a straight drive of length D the position error along
+    the drive then has std σ_t·√(D² + D·ℓ_c) ≈ σ_t·D (5 % of the distance by default) and the
+    heading error σ_r·√(D² + D·ℓ_c) ≈ σ_r·D (2°/m): the drift grows with distance, the
+    heading part makes the position error grow quadratically, as a real crawler's does.
+    """
 
     def __init__(self, config: BackendConfig, rng: np.random.Generator) -> None:
         self.translation_noise = config.odometry_translation_noise
@@ -212,17 +230,28 @@ class WheelOdometry:
             u[2] + self.heading_bias * length + sigma_yaw * eps[2]])
 
 
-def make_robot(config: RobotConfig, sensor_xy: ArrayLike, yaw: float = 0.0) -> Robot:
-    """Place a robot so that its sensor is at `sensor_xy` with heading `yaw`."""
+@ROBOT_REGISTRY.register("particle")
+def place_particle(config: RobotConfig, sensor_xy: FloatArray, yaw: float) -> ParticleRobot:
+    """The thesis' particle: the sensor is the robot."""
+    return ParticleRobot(np.array([sensor_xy[0], sensor_xy[1], yaw]),
+                         slip_noise=config.slip_noise)
+
+
+@ROBOT_REGISTRY.register("unicycle")
+def place_unicycle(config: RobotConfig, sensor_xy: FloatArray, yaw: float) -> UnicycleRobot:
+    """A differential drive with the sensor at robot.sensor_offset_x/y."""
+    offset = np.array([config.sensor_offset_x, config.sensor_offset_y])
+    c, sn = np.cos(yaw), np.sin(yaw)
+    centre = sensor_xy - np.array([c * offset[0] - sn * offset[1],
+                                   sn * offset[0] + c * offset[1]])
+    return UnicycleRobot(np.array([centre[0], centre[1], yaw]), offset,
+                         max_speed=config.max_speed,
+                         max_turn_rate=np.deg2rad(config.max_turn_rate_deg),
+                         slip_noise=config.slip_noise)
+
+
+def make_robot(config: RobotConfig, sensor_xy: ArrayLike, yaw: float = 0.0) -> RobotModel:
+    """Place the robot registered as robot.kind so that its sensor is at `sensor_xy` with
+    heading `yaw`."""
     s = as_points(sensor_xy, "start")[0]
-    if config.kind == "particle":
-        return ParticleRobot(np.array([s[0], s[1], yaw]), slip_noise=config.slip_noise)
-    if config.kind == "unicycle":
-        offset = np.array([config.sensor_offset_x, config.sensor_offset_y])
-        c, sn = np.cos(yaw), np.sin(yaw)
-        centre = s - np.array([c * offset[0] - sn * offset[1], sn * offset[0] + c * offset[1]])
-        return UnicycleRobot(np.array([centre[0], centre[1], yaw]), offset,
-                             max_speed=config.max_speed,
-                             max_turn_rate=np.deg2rad(config.max_turn_rate_deg),
-                             slip_noise=config.slip_noise)
-    raise ConfigError(f"robot.kind: unknown robot {config.kind!r} (known: particle, unicycle)")
+    return ROBOT_REGISTRY.get(config.kind).factory(config, s, yaw)

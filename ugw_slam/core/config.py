@@ -8,34 +8,37 @@ Every section is a frozen dataclass; each field declares its admissible range or
 in its metadata, and `validate` checks them with messages that name ``section.key``.
 `Config.from_toml` rejects unknown keys; `Config.to_toml` writes a file that loads back to
 an equal object, so a result can always be repeated from the `config.toml` beside it.
+A table ``[role.name]`` holds the parameters of a registered component (`Config.component`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
-import math
-import sys
-import tomllib
-import types
-import typing
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tomli_w
 
 from ugw_slam.core.errors import ConfigError
-
-
-def _num(default: float, lo: float | None = None, hi: float | None = None, *,
-         lo_open: bool = False, hi_open: bool = False, doc: str = "") -> Any:
-    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open,
-                                            "hi_open": hi_open, "doc": doc})
-
-
-def _choice(default: str, choices: tuple[str, ...], doc: str = "") -> Any:
-    return field(default=default, metadata={"choices": choices, "doc": doc})
+from ugw_slam.core.registry import (
+    component_tables,
+    parameter_table,
+    registered_names,
+    registry,
+    thaw,
+)
+from ugw_slam.core.validation import (  # noqa: F401 - re-exported for the section modules
+    _check_value,
+    _choice,
+    _num,
+    _registered,
+    _short,
+    build_section,
+    read_toml,
+    validate,
+)
 
 
 class _Section:
@@ -44,7 +47,7 @@ class _Section:
     section = ""
 
     def __post_init__(self) -> None:
-        validate(self, self.section)
+        validate(self, self.section, registered_names)
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,7 @@ class SensingConfig(_Section):
 
     r_max: float = _num(2.0, 0.0, 20.0, lo_open=True, doc="largest reflector distance [m]")
     r_step: float = _num(0.005, 0.0, 0.1, lo_open=True, doc="r grid step [m]")
-    detector: str = _choice("pursuit", ("pursuit", "prominence"), doc="first-echo detector")
+    detector: str = _registered("pursuit", "detector", doc="first-echo detector")
     prominence_percentile: float = _num(80.0, 0.0, 100.0, doc="k of Algorithm 3 [%]")
     a0_weight: float = _num(1.0, 0.0, doc="A0 weight in the propagation model")
     s0_weight: float = _num(0.2, 0.0, doc="S0 weight in the propagation model")
@@ -172,8 +175,8 @@ class ExplorerConfig(_Section):
 
     section = "explorer"
 
-    strategy: str = "proposed"
-    grid: str = _choice("occupancy", ("occupancy", "inplate"))
+    strategy: str = _registered("proposed", "strategy", doc="goal selection")
+    grid: str = _registered("occupancy", "grid", doc="occupancy (ch. 3) or inplate (ch. 4)")
     alpha: float = _num(0.7, 0.0, 1.0, doc="utility weight α (eq. 3.16)")
     s_exp: float = _num(0.20, 0.0, 10.0, lo_open=True, doc="step before replanning [m]")
     rho: float = _num(0.15, 0.0, 5.0, doc="radius-grid validity threshold ρ [m]")
@@ -225,7 +228,7 @@ class RobotConfig(_Section):
 
     section = "robot"
 
-    kind: str = _choice("particle", ("particle", "unicycle"))
+    kind: str = _registered("particle", "robot", doc="simulated robot")
     sensor_offset_x: float = _num(0.32, -2.0, 2.0, doc="sensor ahead of rotation centre [m]")
     sensor_offset_y: float = _num(0.0, -2.0, 2.0, doc="sensor left of rotation centre [m]")
     max_speed: float = _num(0.1, 0.0, 5.0, lo_open=True, doc="[m/s]")
@@ -240,7 +243,7 @@ class BackendConfig(_Section):
 
     section = "backend"
 
-    kind: str = _choice("ground-truth", ("ground-truth", "factor-graph", "ekf", "dead-reckoning"))
+    kind: str = _registered("ground-truth", "backend", doc="pose backend")
     odometry_translation_noise: float = _num(0.05, 0.0, 1.0,
                                              doc="std per metre travelled, share [-]")
     odometry_rotation_noise_deg_per_m: float = _num(2.0, 0.0, 90.0, doc="[deg/m]")
@@ -304,7 +307,9 @@ class BackendConfig(_Section):
 
 @dataclass(frozen=True)
 class Config:
-    """The resolved configuration of one run."""
+    """The resolved configuration of one run. `components`: the ``[role.name]`` tables, role
+    -> name -> the keys that differ from the defaults (`registry.component_tables`); an
+    InitVar, so ``dataclasses.fields(Config)`` stays the sections and the seed."""
 
     material: MaterialConfig = field(default_factory=MaterialConfig)
     plate: PlateConfig = field(default_factory=PlateConfig)
@@ -316,78 +321,111 @@ class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     backend: BackendConfig = field(default_factory=BackendConfig)
     seed: int = 0
+    components: InitVar[Mapping[str, Mapping[str, Mapping[str, Any]]] | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, components: Mapping[str, Any] | None) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name == "seed":
                 continue
             if not isinstance(value, f.default_factory):  # type: ignore[arg-type]
                 raise ConfigError(f"{f.name}: must be a [{f.name}] section, got {_short(value)}")
-            validate(value, f.name)
+            validate(value, f.name, registered_names)
         _check_value("seed", self.seed, int, {"lo": 0, "hi": SEED_MAX})
         s = self.sensing
         if s.crosstalk_window_start > s.crosstalk_window_end:
             raise ConfigError(f"sensing.crosstalk_window_start: must be <= crosstalk_window_end "
                               f"({s.crosstalk_window_end:g} s), got {s.crosstalk_window_start:g}")
+        object.__setattr__(self, "components", component_tables(components, ROLES))
+
+    def _identity(self) -> tuple[Any, ...]:
+        return (*(getattr(self, f.name) for f in dataclasses.fields(self)), self.components)
+
+    def __eq__(self, other: object) -> bool:
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return self._identity() == other._identity()  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
+
+    def component(self, role: str, name: str | None = None) -> Any:
+        """The parameter object of component `name` of `role` (default: the selected one, e.g.
+        explorer.strategy), defaults for the keys not in its table; None without parameters."""
+        if name is None:
+            if role not in ROLES:
+                raise ConfigError(f"{role}: not a role the configuration selects "
+                                  f"(known: {', '.join(ROLES)})")
+            sec, key = ROLES[role]
+            name = getattr(getattr(self, sec), key)
+        table = self.components.get(role, {}).get(name)  # type: ignore[attr-defined]
+        return registry(role).parameters(name, table, source=None)
+
+    def component_tables(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """role -> name -> the full parameter table (every key, its effective value) of the
+        component each role selects and of every component with a table: what `to_dict`
+        writes, so that a result's config.toml repeats the run exactly."""
+        out: dict[str, dict[str, dict[str, Any]]] = {}
+        for role, (sec, key) in ROLES.items():
+            given = self.components.get(role, {})  # type: ignore[attr-defined]
+            for name in dict.fromkeys([getattr(getattr(self, sec), key), *given]):
+                table = parameter_table(self.component(role, name))
+                if table:
+                    out.setdefault(role, {})[name] = table
+        return out
 
     # -- TOML -------------------------------------------------------------------------
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "config") -> Config:
-        """Build from nested tables; unknown sections or keys raise ConfigError."""
+        """Build from nested tables; unknown sections or keys raise ConfigError. A dict under
+        a role (top level, or inside the role's section) is a component table."""
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: expected a table of sections")
         kwargs: dict[str, Any] = {}
+        tables: dict[str, Any] = {}
         sections = {f.name: f for f in dataclasses.fields(cls)}
         for name, value in data.items():
+            if name in ROLES and name not in sections:
+                tables[name] = value
+                continue
             if name not in sections:
                 raise ConfigError(f"{source}: unknown section or key {_short(name)} "
-                                  f"(known: {', '.join(sections)})")
+                                  f"(known: {', '.join(_KNOWN)})")
             if name == "seed":
                 kwargs[name] = value
                 continue
             if not isinstance(value, dict):
                 raise ConfigError(f"{source}: [{name}] must be a table, got {_short(value)}")
             section_cls = sections[name].default_factory  # type: ignore[misc]
-            kwargs[name] = _section_from_dict(section_cls, value, source)
+            if name in ROLES:
+                keys = {f.name for f in dataclasses.fields(section_cls)}
+                named = {k: v for k, v in value.items() if isinstance(v, dict) and k not in keys}
+                if named:
+                    tables[name] = named
+                    value = {k: v for k, v in value.items() if k not in named}
+            kwargs[name] = build_section(section_cls, value, source)
         try:
-            return cls(**kwargs)
-        except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
-        except TypeError as exc:
+            return cls(**kwargs, components=tables)
+        except (ConfigError, TypeError) as exc:
             raise ConfigError(f"{source}: {exc}") from None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Config:
         """Load a TOML file; any problem (unreadable, not UTF-8, not TOML, unknown key, bad
         value) raises ConfigError naming the file and the key."""
-        path = Path(path)
-        if path.exists() and not path.is_file():  # a directory, or a FIFO that would block
-            raise ConfigError(f"{path}: cannot read config file (not a regular file)")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
-                              f"offset {exc.start})") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-        except RecursionError:
-            raise ConfigError(f"{path}: not valid TOML (arrays or tables nested too deeply)") \
-                from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_toml(path, "config file"), str(path))
 
     def to_dict(self) -> dict[str, Any]:
-        """Nested plain dict; None values are left out (TOML has no null)."""
+        """Nested plain dict with the component tables (`component_tables`); None values are
+        left out (TOML has no null)."""
         out: dict[str, Any] = {"seed": self.seed}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if dataclasses.is_dataclass(value):
                 out[f.name] = {k: v for k, v in dataclasses.asdict(value).items()
                                if v is not None}
+        for role, named in self.component_tables().items():
+            out.setdefault(role, {}).update(named)
         return out
 
     def to_toml(self) -> str:
@@ -397,12 +435,29 @@ class Config:
         Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     def replace(self, **sections: Any) -> Config:
-        """Copy with whole sections or dotted overrides, e.g. replace(**{"explorer.alpha": 0.5})."""
+        """Copy with whole sections or dotted overrides, e.g. replace(**{"explorer.alpha": 0.5});
+        ``role.name.key`` sets one key of a component table (``strategy.pathgain.top_k``),
+        ``role.name`` a whole table, ``components`` all of them."""
         kwargs: dict[str, Any] = {}
+        tables: dict[str, Any] = thaw(self.components)  # type: ignore[attr-defined]
         for key, value in sections.items():
             sec, _, name = key.partition(".")
+            if key == "components":
+                tables = thaw(value) if value is not None else {}
+                continue
+            if sec in ROLES and _names_component(sec, name, value):
+                comp, _, param = name.partition(".")
+                if not comp:
+                    tables[sec] = thaw(value)
+                elif param:
+                    tables.setdefault(sec, {}).setdefault(comp, {})[param] = value
+                elif isinstance(value, Mapping):
+                    tables.setdefault(sec, {})[comp] = thaw(value)
+                else:
+                    raise ConfigError(f"{key}: must be a [{key}] table, got {_short(value)}")
+                continue
             if sec not in _SECTIONS:
-                raise ConfigError(f"unknown section or key {key!r} (known: {', '.join(_SECTIONS)})")
+                raise ConfigError(f"unknown section or key {key!r} (known: {', '.join(_KNOWN)})")
             if name:
                 base = kwargs.get(sec, getattr(self, sec))
                 if sec == "seed" or name not in {f.name for f in dataclasses.fields(base)}:
@@ -410,86 +465,28 @@ class Config:
                 kwargs[sec] = dataclasses.replace(base, **{name: value})
             else:
                 kwargs[key] = value
-        return dataclasses.replace(self, **kwargs)
+        return dataclasses.replace(self, **kwargs, components=tables)
 
 
 #: Section and top-level key names of `Config`, and the largest seed (TOML's integer range).
-_SECTIONS = tuple(f.name for f in dataclasses.fields(Config))
+_FIELDS = {f.name: f for f in dataclasses.fields(Config)}
+_SECTIONS = tuple(_FIELDS)
 SEED_MAX = 2**63 - 1
+#: role -> (section, key) of the field naming its component: the roles whose components
+#: may have a table in the configuration (``[strategy.pathgain]``, ``[backend.<kind>]``)
+ROLES: dict[str, tuple[str, str]] = {
+    f.metadata["role"]: (s.name, f.name)
+    for s in dataclasses.fields(Config) if s.name != "seed"
+    for f in dataclasses.fields(s.default_factory)  # type: ignore[arg-type]
+    if "role" in f.metadata}
+#: what may stand at the top level of a configuration file
+_KNOWN = _SECTIONS + tuple(r for r in ROLES if r not in _SECTIONS)
 
 
-def _short(value: Any, limit: int = 60) -> str:
-    """repr of a value for a one-line message, cut to `limit` characters."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _section_from_dict(cls: type, data: dict[str, Any], source: str) -> Any:
-    known = {f.name for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in known:
-            close = difflib.get_close_matches(key, known, n=3)
-            hint = (f"did you mean {' or '.join(close)}?" if close
-                    else f"known: {', '.join(sorted(known))}")
-            name = key if key.isidentifier() and len(key) <= 40 else _short(key, 40)
-            raise ConfigError(f"{source}: {cls.section}.{name}: unknown key ({hint})")
-    try:
-        return cls(**data)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
-
-
-def _expected_types(annotation: Any) -> tuple[type, ...]:
-    if isinstance(annotation, str):
-        annotation = eval(annotation, {"float": float, "int": int, "str": str, "bool": bool,
-                                       "None": None})
-    args = typing.get_args(annotation) if isinstance(annotation, types.UnionType) else ()
-    if args:
-        return tuple(type(None) if a is type(None) else a for a in args)
-    return (annotation,)
-
-
-def _check_value(key: str, value: Any, expected: type | tuple[type, ...],
-                 meta: Any) -> None:
-    expected = expected if isinstance(expected, tuple) else (expected,)
-    if value is None:
-        if type(None) in expected:
-            return
-        raise ConfigError(f"{key}: a value is required")
-    ok = False
-    for t in expected:
-        if t is float and isinstance(value, int | float) and not isinstance(value, bool):
-            ok = True
-        elif t is int and isinstance(value, int) and not isinstance(value, bool):
-            ok = True
-        elif t in (str, bool) and isinstance(value, t):
-            ok = True
-    if not ok:
-        names = "/".join("none" if t is type(None) else t.__name__ for t in expected)
-        raise ConfigError(f"{key}: expected {names}, got {_short(value)} "
-                          f"({type(value).__name__})")
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        # Python ints are exact and unbounded: only a float can be NaN/inf, and an int given
-        # for a float field must fit a float (TOML allows integers of any size).
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{key}: must be finite, got {value!r}")
-        if isinstance(value, int) and int not in expected and abs(value) > sys.float_info.max:
-            raise ConfigError(f"{key}: must be finite, got {_short(value)} (beyond float range)")
-        lo, hi = meta.get("lo"), meta.get("hi")
-        if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
-            op = ">" if meta.get("lo_open") else ">="
-            raise ConfigError(f"{key}: must be {op} {lo:g}, got {_short(value)}")
-        if hi is not None and (value > hi or (meta.get("hi_open") and value == hi)):
-            op = "<" if meta.get("hi_open") else "<="
-            raise ConfigError(f"{key}: must be {op} {hi:g}, got {_short(value)}")
-    choices = meta.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"{key}: must be one of {', '.join(choices)}; got {_short(value)}")
-
-
-def validate(section: Any, where: str) -> None:
-    """Check every field of a config section against its type and metadata."""
-    hints = typing.get_type_hints(type(section))
-    for f in dataclasses.fields(section):
-        _check_value(f"{where}.{f.name}", getattr(section, f.name), _expected_types(hints[f.name]),
-                     f.metadata)
+def _names_component(role: str, name: str, value: Any) -> bool:
+    """Whether the override ``role.name[.key]`` is about a component table, not a section key."""
+    if role not in _SECTIONS:
+        return True
+    first, dot, _ = name.partition(".")
+    keys = {f.name for f in dataclasses.fields(_FIELDS[role].default_factory)}  # type: ignore
+    return bool(first) and first not in keys and (bool(dot) or isinstance(value, Mapping))

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from ugw_slam.core.config import BackendConfig
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate, sensor_position
-from ugw_slam.estimation.echo_model import as_pose
+from ugw_slam.core.se2 import as_pose
 from ugw_slam.evaluation.trajectory import max_corner_error
 from ugw_slam.sensing.observation import EchoObservation
 
@@ -94,8 +94,8 @@ def odometry_sigmas(increment: FloatArray, cfg: BackendConfig) -> FloatArray:
 
 def heard_echoes(obs: EchoObservation | None, further: bool) -> list[float] | None:
     """What a backend hears of one measurement: the first echo (None without one) and, with
-    `further` (backend.further_echoes), the next one (the second edge within 3 mm in 88 % of
-    simulated records; the later ones are mostly second-order ghosts)."""
+    `further` (backend.further_echoes), the next one, mostly the second edge (the later ones
+    are mostly second-order ghosts; see docs/decisions.md)."""
     if obs is None or obs.first_echo is None:
         return None
     if further and obs.further_echoes:

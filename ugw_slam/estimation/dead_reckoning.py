@@ -6,8 +6,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ugw_slam.core.geometry import Plate
+from ugw_slam.core.se2 import as_pose, compose
 from ugw_slam.estimation.base import FloatArray, as_external_pose, as_increment
-from ugw_slam.estimation.echo_model import as_echoes, as_pose, compose
+from ugw_slam.estimation.echo_model import as_echoes
 
 
 class DeadReckoningBackend:

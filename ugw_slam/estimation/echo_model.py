@@ -28,31 +28,6 @@ N_PLATE = 5  # θ0, r0..r3
 HALF_PI = 0.5 * math.pi
 
 
-def as_pose(pose: ArrayLike, name: str = "pose") -> FloatArray:
-    """Validate a finite (3,) pose (x, y, yaw)."""
-    p = np.asarray(pose, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise GeometryError(f"{name}: expected finite (x, y, yaw), got {np.asarray(pose).tolist()}")
-    return p
-
-
-def compose(pose: ArrayLike, increment: ArrayLike) -> FloatArray:
-    """pose ∘ increment for SE(2) poses (x, y, yaw); the unicycle odometry prediction."""
-    x, y, yaw = np.asarray(pose, dtype=float)
-    dx, dy, dyaw = np.asarray(increment, dtype=float)
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, float(wrap_angle(yaw + dyaw))])
-
-
-def between(a: ArrayLike, b: ArrayLike) -> FloatArray:
-    """The increment u with a ∘ u = b (odometry from pose a to pose b, robot frame of a)."""
-    xa, ya, yawa = np.asarray(a, dtype=float)
-    xb, yb, yawb = np.asarray(b, dtype=float)
-    c, s = math.cos(yawa), math.sin(yawa)
-    dx, dy = xb - xa, yb - ya
-    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(yawb - yawa))])
-
-
 def rectangle_params(plate: Plate, tol: float = 1e-6) -> FloatArray:
     """(θ0, r0..r3) of a rectangular plate, θ0 ∈ [0, π/2), edge k normal θ0 + kπ/2."""
     r, theta = plate.lines

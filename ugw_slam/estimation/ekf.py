@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from ugw_slam.core.config import BackendConfig, Config
 from ugw_slam.core.geometry import Plate, sensor_position, wrap_angle
+from ugw_slam.core.se2 import as_pose, compose
 from ugw_slam.estimation.base import (
     FloatArray,
     as_external_pose,
@@ -35,9 +36,7 @@ from ugw_slam.estimation.base import (
 from ugw_slam.estimation.echo_model import (
     N_PLATE,
     as_echoes,
-    as_pose,
     associate,
-    compose,
     echo_range,
     plate_prior_sigmas,
     rectangle_params,

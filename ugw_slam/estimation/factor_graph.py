@@ -1,64 +1,18 @@
 """Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses, one rectangle landmark and the
 run's odometry bias.
 
-Variables: x_i (Pose2) per measurement, one landmark m = (θ0, r0, r1, r2, r3) (Vector5):
-edge k is the line (r_k, θ0 + kπ/2) with outward normal (DESIGN.md), and the odometry bias
-β = (scale s, heading drift ω [rad/m]) (Vector2, odometry_model.py).
-
-Why one rectangle landmark rather than four free (r, θ) lines: the plate model of the method
-is a rectangle (eq. 3.5, θ0 and four offsets), so five parameters carry exactly its degrees of
-freedom; perpendicularity holds by construction instead of through four extra soft
-constraint factors that would be nearly rigid and badly conditioned; the landmark is the
-same (θ0, r) the beamforming estimate hands over; and each echo factor stays binary
-(pose, landmark) with a 1×5 Jacobian — fewer Python factors, fewer keys per clique.
-
-Factors:
-- PriorFactorPose2 on the first pose (the known start ∘ first increment) and on any pose
-  with an external (AR-tag / tracker) measurement;
-- for every odometry increment a biased odometry CustomFactor on (x_{i−1}, x_i, β)
-  (factors.py), diagonal std of the random part from `odometry_sigmas`, and one prior
-  N(0, diag(bias_scale_sigma, bias_heading_sigma_deg_per_m)²) on β; with
-  backend.odometry_bias false, BetweenFactorPose2 instead. A crawler's odometry error is
-  mostly a per-run bias; independent per-step factors cannot represent it (they needed a
-  10× inflated heading std), while with β the heading drift is estimated once the echoes
-  fix the trajectory relative to the plate, and with it the world-frame rotation of
-  trajectory and plate, which only the anchored start and the odometry observe;
-- PriorFactorVector on m from the rectangle estimate passed to `initialize_plate` (once);
-- echo-range CustomFactors (factors.py), residual r_k − (x_i ∘ o)·n_k − d, robust noise
-  (backend.robust_kernel: Cauchy by default, whose influence falls off for large residuals,
-  so outliers inside the gate barely move the estimate; Huber's stays constant). The echo
-  std backend.echo_range_sigma is 3 mm, ~10× the pursuit detector's first-echo error (~0.3
-  mm, README) to cover the crosstalk-shaped echoes near corners: weighted as 1 cm, the
-  odometry scale bias, which only the echoes observe, came out 2 % off (slam_accuracy seed
-  11: −5.5 % for a true −3.3 %; ATE 2.3 cm, corners 3.3 cm; 0.9 and 1.4 cm with 3 mm). The
-  EKF has its own, larger std (backend.ekf_echo_range_sigma, 1 cm): with 3 mm one EKF run
-  left the plate.
-  Association: the first echo to the nearest edge under the current estimate — unless it is
-  longer than that prediction by more than missed_echo_gate and another edge predicts it
-  within missed_echo_gate (the nearest echo was missed, e.g. two equally far edges
-  cancelling: such an echo dragged a weakly known edge 20 cm out) — further echoes
-  (backend.further_echoes, on by default; the loop passes the second echo, the second edge
-  within 3 mm in 88 % of simulated records) to the edge with the closest prediction, within
-  further_echo_gate (2 cm: second-order ghosts lie farther than the second edge but often
-  within a wide gate of some edge). The second echo pins the second coordinate of each pose
-  in the plate frame; the plate's world heading θ0 stays observed only through the odometry
-  from the anchored start (marginal σ(θ0) 0.40°, 0.44° with the first echo alone, seed 16),
-  but twice the echoes outweigh the outliers that pass the gate: over 20 explorations with
-  10 % outliers the worst corner error fell from 3.6 to 1.9 cm. All echoes are gated per edge by
-  |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal (cheap: the
-  landmark is in the root clique). Echoes that arrive before the landmark exists are kept and
-  attached at initialisation; edges fewer than `seen_edge_echoes` of them support get the weak
-  prior `unseen_edge_sigma` (the beamforming estimate knows little about unexplored edges),
-  so their gate is wide until echoes pin them down.
-
-Each `update()` receives a fresh graph and only the new values (DESIGN.md, iSAM2 note).
-The landmark sits in every clique of the Bayes tree, so relinearising it re-eliminates the
-whole tree; the echo residual is linear in r_k, so only θ0 has a relinearisation threshold
-(`relinearize_plate_theta_deg`). The bias is in every odometry factor, so it sits in the root
-clique too; the odometry residual is linear in ω and nearly so in s (BIAS_RELINEARIZE_SCALE).
-Gauge: only the start prior and the odometry fix the global frame; echoes fix poses relative
-to the plate, so a common rotation of trajectory and plate is observed only through the
-odometry from the anchored start (better with β, see above) — or give AR-tag poses.
+Variables: x_i (Pose2) per measurement; the landmark m = (θ0, r0, r1, r2, r3) (Vector5), edge
+k the line (r_k, θ0 + kπ/2) with outward normal (eq. 3.5, DESIGN.md); the odometry bias
+β = (scale s, heading drift ω [rad/m]) (Vector2, odometry_model.py). Factors (factors.py):
+Pose2 priors on the first pose (start ∘ first increment) and on every external (AR-tag /
+tracker) pose; per increment a biased odometry factor on (x_{i−1}, x_i, β), std from
+`odometry_sigmas`, and one prior N(0, diag(bias_scale_sigma, bias_heading_sigma_deg_per_m)²)
+on β (BetweenFactorPose2 with backend.odometry_bias false); a prior on m from the first
+`initialize_plate`; echo-range factors r_k − (x_i ∘ o)·n_k − d with a robust kernel
+(backend.robust_kernel, Cauchy by default), associated by `echo_model.associate` and gated
+per edge by |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal;
+echoes before the landmark are attached at initialisation. Only the start prior, odometry and
+external poses fix the world frame. Design, noise values, relinearisation: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -71,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from ugw_slam.core.config import BackendConfig, Config
 from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.core.se2 import as_pose, compose
 from ugw_slam.estimation.base import (
     FloatArray,
     as_external_pose,
@@ -80,9 +35,7 @@ from ugw_slam.estimation.base import (
 )
 from ugw_slam.estimation.echo_model import (
     as_echoes,
-    as_pose,
     associate,
-    compose,
     plate_prior_sigmas,
     rectangle_params,
     rectangle_plate,

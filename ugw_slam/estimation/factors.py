@@ -10,8 +10,7 @@ the four edges perpendicular by construction, so no perpendicularity factors are
 Biased odometry factor between x_{i−1}, x_i (Pose2) and the run's odometry bias β = (s, ω)
 (Vector2): residual ĥ(x_{i−1}, x_i, β) − û of odometry_model (scale and heading drift).
 
-Every error function is wrapped by `checked`: gtsam reads the Jacobians a Python factor
-writes without checking them, and a wrong shape crashes the interpreter.
+Every error function is wrapped by `checked`, which validates e and the Jacobians.
 """
 
 from __future__ import annotations
@@ -35,7 +34,8 @@ def checked(evaluate: Callable[[gtsam.Values], FactorResult], tangent_dims: Sequ
             name: str) -> ErrorFunction:
     """CustomFactor error function f(this, values, H) around `evaluate(values) → (e, [J_i])`
     that checks e is (m,) finite and each J_i is (m × tangent dim of key i) before gtsam
-    sees them."""
+    sees them: gtsam reads the Jacobians a Python factor writes without checking them, and a
+    wrong shape crashes the interpreter."""
     dims = tuple(tangent_dims)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values,

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from numpy.typing import ArrayLike
 
+from ugw_slam.core.se2 import compose
 from ugw_slam.estimation.base import as_external_pose, as_increment
 from ugw_slam.estimation.dead_reckoning import DeadReckoningBackend
-from ugw_slam.estimation.echo_model import as_echoes, compose
+from ugw_slam.estimation.echo_model import as_echoes
 
 
 class GroundTruthBackend(DeadReckoningBackend):

@@ -12,27 +12,10 @@ Layout (DESIGN.md, "Dataset format v1"):
     /measurements/odometry float64 [N, 3]         NaN row where there is no odometry
     /ground_truth          optional group, attr corners float64 [4, 2]
 
-`DatasetWriter` appends one `Measurement` at a time and flushes the file after each one, so a
-process killed at any moment leaves every measurement appended before the last flush readable.
-The file uses the HDF5 1.10+ format in single-writer/multiple-reader (SWMR) mode, whose
-ordered metadata writes keep the file consistent on disk (without SWMR a kill can leave the
-chunk index pointing past the end of the file). An append writes the signal, pose and
-odometry rows, flushes, then writes the time row (fill value NaN) and flushes again, so a
-finite time row proves its measurement complete. The reader drops a trailing NaN time row and
-any signal/pose/odometry row beyond the last time row: the measurement in flight, no more.
-A killed recorder leaves the "open for write" flag set; `read_dataset` then opens with
-``swmr=True`` (after checking the file is not truncated); other tools need ``h5clear -s``.
-
-Integrity: the 1.10 format checksums every metadata block, and the writer adds a Fletcher-32
-checksum to every chunk of /excitation and /measurements/*, so a flipped byte anywhere but in
-the text of a string attribute is reported as corruption instead of read as data (files
-written without the checksums still read). The reader refuses, with `DatasetError` naming the
-file and the field: a missing, empty, foreign, truncated or corrupted file; a directory; a
-wrong format name or version; missing or mistyped attributes; datasets of the wrong dtype,
-shape or row count, or declaring more data than the file holds; non-finite or decreasing
-time; non-finite signal rows; pose/odometry rows partly NaN; ground-truth corners that are
-not a convex counter-clockwise quadrilateral. An all-NaN pose or odometry row means
-"unknown" and reads as ``None``.
+`DatasetWriter` is a crash-safe recorder (SWMR, flushed per measurement): a killed process
+leaves every measurement appended before the last flush readable. `read_dataset` validates
+everything and raises `DatasetError` naming the file and the field; an all-NaN pose or
+odometry row means "unknown" and reads as ``None``.
 """
 
 from __future__ import annotations
@@ -167,6 +150,18 @@ class DatasetWriter:
 
     Use as a context manager. `n_samples` fixes the record length; when None it is taken from
     the first appended signal. An existing file is refused unless `overwrite` is true.
+
+    A process killed at any moment leaves every measurement appended before the last flush
+    readable. The file uses the HDF5 1.10+ format in single-writer/multiple-reader (SWMR)
+    mode, whose ordered metadata writes keep the file consistent on disk (see
+    docs/decisions.md). An append writes the signal, pose and odometry rows, flushes, then
+    writes the time row (fill value NaN) and flushes again, so a finite time row proves its
+    measurement complete. A killed recorder leaves the "open for write" flag set;
+    `read_dataset` then opens with ``swmr=True`` (after checking the file is not truncated);
+    other tools need ``h5clear -s``. Every chunk of /excitation and /measurements/* gets a
+    Fletcher-32 checksum (the 1.10 format checksums every metadata block), so a flipped byte
+    anywhere but in the text of a string attribute is reported as corruption instead of read
+    as data.
     """
 
     def __init__(self, path: str | Path, meta: DatasetMeta, excitation: ArrayLike, *,
@@ -463,7 +458,16 @@ def _open(path: Path) -> h5py.File:
 
 
 def read_dataset(path: str | Path) -> Dataset:
-    """Read and validate a format-v1 file; any violation raises DatasetError(file, field)."""
+    """Read and validate a format-v1 file; any violation raises DatasetError(file, field).
+
+    The reader drops a trailing NaN time row and any signal/pose/odometry row beyond the
+    last time row: the measurement in flight, no more. It refuses: a missing, empty,
+    foreign, truncated or corrupted file (checksums; files written without them still
+    read); a directory; a wrong format name or version; missing or mistyped attributes;
+    datasets of the wrong dtype, shape or row count, or declaring more data than the file
+    holds; non-finite or decreasing time; non-finite signal rows; pose/odometry rows partly
+    NaN; ground-truth corners that are not a convex counter-clockwise quadrilateral.
+    """
     path = Path(path)
     where = str(path)
     if not path.exists():

@@ -4,17 +4,7 @@ Each measurement i with sensor position p_i and envelope e_i(d) (eq. 3.2) votes 
 line (r, θ) at the distance d = r − p_i·n(θ) ≥ 0 from the sensor, n(θ) = (cos θ, sin θ)
 being the outward normal (DESIGN.md). Lines on the far side of the sensor (d < 0) get
 nothing: an edge is always in front of the outward normal seen from a point on the plate.
-
-Storage. θ runs over [0, 2π) in ``n_theta`` steps (a multiple of 4, so the four sides
-θ0 + kπ/2 of a rectangle fall on grid rows). r is stored relative to a reference point c
-(the grid centre): row k, column i holds the line r = c·n(θ_k) + ρ_i with
-ρ_i = −R + i·Δr, R the radius of the mapped region around c. This keeps the r range
-independent of where the world origin is.
-
-Update. For one sensor the contribution to row k is the envelope shifted by
-(p − c)·n(θ_k), so each row receives one contiguous, sub-sample shifted copy of e: a per-θ
-shifted add of n_env samples (no scatter, no duplicate indices). The sub-sample shift is
-linear interpolation quantised to ``phases`` fractions of Δr (default 8, error ≤ Δr/16).
+`BeamformingMap` stores L on a (θ, ρ) grid with r relative to the grid centre.
 """
 
 from __future__ import annotations
@@ -39,7 +29,20 @@ def theta_count(theta_step: float) -> int:
 
 
 class BeamformingMap:
-    """Incremental beamforming map L_T(r, θ), eq. 3.4, on a (θ, ρ) grid (see module doc)."""
+    """Incremental beamforming map L_T(r, θ), eq. 3.4, on a (θ, ρ) grid.
+
+    Storage. θ runs over [0, 2π) in ``n_theta`` steps (a multiple of 4, so the four sides
+    θ0 + kπ/2 of a rectangle fall on grid rows). r is stored relative to a reference point c
+    (the grid centre): row k, column i holds the line r = c·n(θ_k) + ρ_i with
+    ρ_i = −R + i·Δr, R the radius of the mapped region around c. This keeps the r range
+    independent of where the world origin is.
+
+    Update. For one sensor the contribution to row k is the envelope shifted by
+    (p − c)·n(θ_k), so each row receives one contiguous, sub-sample shifted copy of e: a
+    per-θ shifted add of n_env samples (no scatter, no duplicate indices). The sub-sample
+    shift is linear interpolation quantised to ``phases`` fractions of Δr (default 8,
+    error ≤ Δr/16).
+    """
 
     def __init__(self, center: ArrayLike, radius: float, *, theta_step: float,
                  r_step: float, max_range: float, phases: int = 8) -> None:

@@ -21,28 +21,18 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 #: the newest disks a later echo may still retract: 5 measurements, 10 cm of travel at the
-#: default Δ (a missed nearest echo near a mid-line lasted 4 measurements, proposed seed 39)
+#: default Δ (see docs/decisions.md)
 PROBATION = 5
-#: the gate asks the NEIGHBOURS mapped echoes nearest to the sensor (`upper_bound`,
-#: `lower_bound`): a new echo above the upper bound of any of them is dropped; one below the
-#: lower bound that QUORUM of them agree on is disputed as too short: it enters K (its disk
-#: is small, the safe side), the maps do not get it and it does not vote. With every echo
-#: kept asked and one enough to drop, a single too-short echo vetoed all true ones after it
-#: for as long as the sensor moved away from the edge (median coverage 6.6 % at 10 %
-#: too-short echoes); mapped, a too-short echo at the start drew an edge ring around the
-#: sensor that left no valid frontier. A too-long echo is never folded into K, not even
-#: clipped to the upper bound: that bound is no lower bound, and folding disputed ones in,
-#: each clipped disk reached one step further, so K crept beyond the edge with the sensor
-#: (1 cm tracker noise, seed 71)
+#: the echo gate asks the NEIGHBOURS mapped echoes nearest to the sensor (`upper_bound`,
+#: `lower_bound`): a new echo above the upper bound of any of them is dropped (never folded
+#: into K, not even clipped to that bound); one below the lower bound that QUORUM of them agree
+#: on is disputed as too short: it enters K (its disk is small, the safe side), the maps do not
+#: get it and it does not vote (see docs/decisions.md)
 NEIGHBOURS = 6
 QUORUM = 2
 #: mapped echoes that, as a minority of the neighbours asked (fewer than half, and at least
 #: QUORUM of the others let the echo pass), drop MINORITY_VETOES new echoes in a row lose their
-#: votes: they are the too-short ones. A too-short outlier 10 cm under the truth, 2 cm after
-#: a true echo, passed the lower-bound test and then dropped every true echo while the
-#: sensor moved away from the edge, until the run stopped inconsistent at 13 % coverage (10 %
-#: outlier echoes, slam_accuracy seed 3); two such outliers 5 measurements apart vetoed
-#: together (seed 14 with further echoes, 23 %)
+#: votes: they are the too-short ones (see docs/decisions.md)
 MINORITY_VETOES = 3
 
 
@@ -111,11 +101,8 @@ class ClearanceGrid:
 
     def upper_bound(self, point: ArrayLike) -> float:
         """The least d*_k + |x − s_k| over the NEIGHBOURS mapped echoes nearest to x; +inf
-        without one. Only mapped echoes vote. With the dropped ones, a run of them (an edge
-        in the blind range, its echo missed, 3 % velocity mismatch, seed 32) crowded the true
-        echoes out and let the next miss in, 0.8 cm off the plate; with the disputed
-        too-long ones, four of them after a missed corner echo let the next three be mapped
-        (seed 55)."""
+        without one. Only mapped echoes vote, not the dropped or disputed ones (see
+        docs/decisions.md)."""
         _, echo, d = self._nearest(point)
         return float((echo + d).min()) if len(echo) else float("inf")
 
@@ -185,16 +172,10 @@ class ClearanceGrid:
         2·tolerance, retracts it (a run of too-long echoes that passed the gate, typically a
         farther edge heard for a missed nearest one while the sensor crosses a mid-line,
         would otherwise widen K beyond the plate for good), and its echo no longer votes in
-        the gate (voting on, two retracted echoes made every true one after them "too short"
-        until a missed echo in the blind range was mapped, daq_nan seed 28). The echo as
-        heard is tested, not the disk clipped from it: clipped, a missed corner echo 8 cm
-        too long (3 % velocity mismatch, seed 32) kept a disk 5 cm too large, just inside
-        the test's slack. A `short` echo (one the gate found too short) does not vote, and it
-        only contests the disks it shows too long; the next echo found too short as well
-        confirms: the contested disks it shows too long are retracted (one too-short echo 2
-        cm from the start took back all three start disks and stopped the run; not
-        retracting at all, three too-long echoes mapped after a missed corner echo made
-        every true one after them "too short", and the robot left the plate, seed 55).
+        the gate. The echo as heard is tested, not the disk clipped from it. A `short` echo
+        (one the gate found too short) does not vote, and it only contests the disks it shows
+        too long; the next echo found too short as well confirms: the contested disks it
+        shows too long are retracted. (Why each rule: see docs/decisions.md.)
         `tag` (the caller's index of the measurement) is listed in `retracted_tags` when the
         disk is retracted. Returns the number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:

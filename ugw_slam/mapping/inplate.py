@@ -1,54 +1,15 @@
-"""In-plate points grid of chapter 4 (and the paper's section III.B), with its inverse models.
+"""In-plate points grid of chapter 4 (paper section III.B): eq. 4.6 and its inverse models.
 
 Each cell holds Ô(x) = P(x is outside the plate | x_1:t, z_1:t): 0 in-plate, 0.5 unknown,
-1 outside; cells below 0.3 are labelled in-plate. It is a binary Bayes filter in clamped
-log-odds (eq. 4.6) fed by two inverse models per measurement (sensor p, first echo d*,
-previous edge estimate M̂_{t−1}). Both are written down here because the thesis only names
-them.
+1 outside; cells below 0.3 are labelled in-plate. `InPlateGrid` is a binary Bayes filter in
+clamped log-odds (eq. 4.6) fed by two inverse models per measurement (sensor p, first echo
+d*, previous edge estimate M̂_{t−1}), written out in its docstring because the thesis only
+names them:
 
-1. Imperfect first echo (disk model). With probability 1 − ε the detector returns the
-   distance D to the nearest edge up to a Gaussian error, d* ~ N(D, σ²); with probability ε
-   it returns something unrelated and carries no information. For a convex plate the
-   disk of radius D around p lies on the plate, so a cell at distance d from p is in-plate
-   with probability Φ((d* − d)/σ); outside that disk the echo says nothing (0.5). Echo
-   errors of neighbouring measurements are correlated (same edge, same detector bias), so
-   treating them as independent would let many weak votes just beyond d* add up; the model
-   therefore uses the one-sided 97.7 % quantile, a disk of radius d* − 2σ:
+    disk:  P(O = 1 | d) = 0.5 − (0.5 − β)·Φ((d* − 2σ − d)/σ),   d = |x − p|
+    DOA:   P(O = 1 | s) = 0.5 + 0.5·w·Φ((s − σ)/σ),   s = (x − p)·n_k − d*,   w = 2γ − 1
 
-       P(O = 1 | d) = ε·0.5 + (1 − ε)·[Φ·0 + (1 − Φ)·0.5] = 0.5 − (0.5 − β)·Φ((d* − 2σ − d)/σ),
-
-   with β = ε/2 the value deep inside the disk (the β of Table 3.1, ε = 2β). It is within
-   0.007 of 0.5 for d ≥ d*, and cells beyond d* + 6σ are not updated at all, as in the
-   chapter 3 model beyond d*.
-
-2. Direction of arrival from the estimated edges (DOA model). The first echo comes from
-   the nearest edge, so it is attributed to the side k of M̂_{t−1} with the smallest
-   distance r_k − p·n_k (and to any other side within 2σ of it, e.g. at a corner). The
-   edge then lies on the line x·n_k = p·n_k + d*, and every point beyond it is outside a
-   convex plate. With s = (x − p)·n_k − d* the signed distance beyond that line and w the
-   probability that both the echo and the attributed direction are right, a cell is beyond
-   the edge with probability Φ(s/σ); the line is pushed out by σ (84 % one-sided quantile)
-   so that the disk and DOA models do not fight over the cells just inside the edge:
-
-       P(O = 1 | s) = w·[Φ·1 + (1 − Φ)·0.5] + (1 − w)·0.5 = 0.5 + 0.5·w·Φ((s − σ)/σ),
-
-   so w = 2γ − 1 with γ = P(O = 1) far beyond the line (config `mapping.doa_outside`).
-   It is applied to cells within d* + reach of the sensor (`mapping.doa_reach`).
-
-Gate. Once an estimate exists, the disk model votes only for cells inside M̂_{t−1} (up to
-`mapping.inplate_gate_margin`): an echo longer than the estimated distance to the nearest
-side is more likely a missed nearest echo (e.g. the ≈ 15 cm blind zone of the detector)
-than evidence that the plate extends beyond the estimate. In-plate cells therefore never
-lie beyond the lines M̂ currently rests on, so Q̂ cannot filter them by itself; the
-beamforming evidence moves the estimate outward, and the grid follows.
-
-Self-correction. A misdetected, too-long echo lowers the log-odds of cells beyond the true
-edge by at most |logit β| each; every later correct echo attributed to that edge raises
-the cells beyond it by up to logit γ, so a few good measurements undo one bad one (the
-clamp bounds how much has to be undone). Conversely, a wrong DOA marks cells beyond d* in
-the wrong direction outside, and later disk updates pull them back. The chapter 3 model
-(eq. 3.7) never exceeds 0.5, so its cells can only become more "free" and it cannot
-recover from the same echo.
+with k the side of M̂_{t−1} nearest to p. Why these models: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -65,7 +26,37 @@ FloatArray = NDArray[np.float64]
 
 
 class InPlateGrid(LogOddsGrid):
-    """Chapter 4 in-plate points grid (values 0 in-plate / 0.5 unknown / 1 outside)."""
+    """Chapter 4 in-plate points grid (values 0 in-plate / 0.5 unknown / 1 outside).
+
+    Disk model (imperfect first echo). With probability 1 − ε the detector returns the
+    distance D to the nearest edge up to a Gaussian error, d* ~ N(D, σ²); otherwise it
+    returns something unrelated that carries no information. The disk of radius D around p
+    lies on a convex plate, so a cell at distance d from p is in-plate with probability
+    Φ((d* − d)/σ), and outside that disk the echo says nothing (0.5). With the one-sided
+    97.7 % quantile, a disk of radius d* − 2σ:
+
+        P(O = 1 | d) = ε·0.5 + (1 − ε)·[Φ·0 + (1 − Φ)·0.5] = 0.5 − (0.5 − β)·Φ((d* − 2σ − d)/σ),
+
+    β = ε/2 being the value deep inside the disk (the β of Table 3.1, ε = 2β). It is within
+    0.007 of 0.5 for d ≥ d*; cells beyond d* + 6σ are not updated, as in the chapter 3 model
+    beyond d*.
+
+    DOA model (direction of arrival from the estimated edges). The first echo comes from the
+    nearest edge, so it is attributed to the side k of M̂_{t−1} with the smallest distance
+    r_k − p·n_k (and to any other side within 2σ of it, e.g. at a corner): the edge lies on
+    the line x·n_k = p·n_k + d*, and every point beyond it is outside a convex plate. With
+    s = (x − p)·n_k − d* the signed distance beyond that line and w the probability that
+    both the echo and the attributed direction are right, a cell is beyond the edge with
+    probability Φ(s/σ); with the line pushed out by σ (84 % one-sided quantile):
+
+        P(O = 1 | s) = w·[Φ·1 + (1 − Φ)·0.5] + (1 − w)·0.5 = 0.5 + 0.5·w·Φ((s − σ)/σ),
+
+    w = 2γ − 1 with γ = P(O = 1) far beyond the line (`mapping.doa_outside`), applied to the
+    cells within d* + `mapping.doa_reach` of the sensor.
+
+    Gate: once an estimate exists, the disk model votes only for cells inside M̂_{t−1} (up to
+    `mapping.inplate_gate_margin`).
+    """
 
     def __init__(self, spec: GridSpec, *, beta: float, sigma: float, clamp: float,
                  threshold: float, doa_outside: float, doa_reach: float,

@@ -20,9 +20,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ugw_slam.core.config import Config
+from ugw_slam.core.config import Config, MappingConfig
 from ugw_slam.core.errors import GeometryError, SignalError
 from ugw_slam.core.geometry import as_points
+from ugw_slam.core.registry import Registry
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.inplate import InPlateGrid
@@ -33,15 +34,36 @@ from ugw_slam.mapping.rectangle import RectangleEstimate, estimate_rectangle
 from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
-GRID_KINDS = ("occupancy", "inplate")
+
+#: the grids explorer.grid may name; each is built by ``factory(spec, config.mapping)``
+GRID_REGISTRY: Registry[OccupancyGrid | InPlateGrid] = Registry("grid", "explorer.grid")
+
+
+@GRID_REGISTRY.register("occupancy")
+def occupancy_grid(spec: GridSpec, m: MappingConfig) -> OccupancyGrid:
+    """The occupancy grid of ch. 3 (ISM of eqs. 3.7-3.9)."""
+    return OccupancyGrid(spec, beta=m.beta, sigma=m.sigma, clamp=m.logodds_clamp, delta=m.delta)
+
+
+@GRID_REGISTRY.register("inplate")
+def inplate_grid(spec: GridSpec, m: MappingConfig) -> InPlateGrid:
+    """The in-plate points grid of ch. 4 (disk and DOA models)."""
+    return InPlateGrid(spec, beta=m.beta, sigma=m.sigma, clamp=m.logodds_clamp,
+                       threshold=m.inplate_threshold, doa_outside=m.doa_outside,
+                       doa_reach=m.doa_reach, gate_margin=m.inplate_gate_margin)
+
+
+#: the registered grid names (occupancy, inplate)
+GRID_KINDS = GRID_REGISTRY.names()
 
 
 class PlateMapper:
     """All mapping state of one run; see the module docstring."""
 
     def __init__(self, config: Config, spec: GridSpec, grid: str = "occupancy") -> None:
-        if grid not in GRID_KINDS:
-            raise GeometryError(f"grid kind {grid!r}: expected one of {', '.join(GRID_KINDS)}")
+        if grid not in GRID_REGISTRY:
+            raise GeometryError(f"grid kind {grid!r}: expected one of "
+                                f"{', '.join(GRID_REGISTRY.names())}")
         m = config.mapping
         self.config = config
         self.spec = spec
@@ -49,15 +71,7 @@ class PlateMapper:
         self.beamforming = BeamformingMap.for_grid(
             spec, theta_step=np.deg2rad(m.theta_step_deg), r_step=m.r_step,
             max_range=config.sensing.r_max)
-        self.grid: OccupancyGrid | InPlateGrid
-        if grid == "occupancy":
-            self.grid = OccupancyGrid(spec, beta=m.beta, sigma=m.sigma,
-                                      clamp=m.logodds_clamp, delta=m.delta)
-        else:
-            self.grid = InPlateGrid(spec, beta=m.beta, sigma=m.sigma, clamp=m.logodds_clamp,
-                                    threshold=m.inplate_threshold,
-                                    doa_outside=m.doa_outside, doa_reach=m.doa_reach,
-                                    gate_margin=m.inplate_gate_margin)
+        self.grid: OccupancyGrid | InPlateGrid = GRID_REGISTRY.get(grid).factory(spec, m)
         self.radius_grid = RadiusGrid(spec)
         self.positions: list[FloatArray] = []
         self.observations: list[EchoObservation] = []

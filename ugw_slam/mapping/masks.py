@@ -2,10 +2,7 @@
 
 With outward normals, a line (r, θ) can be a plate edge only if every point known to be on
 the plate lies on its plate side, x·n(θ) ≤ r. For a set S that is r ≥ h_S(θ), where
-h_S(θ) = max_{x∈S} x·n(θ) is the support function of S. Because h_S equals the support
-function of the convex hull of S, only the leftmost and rightmost cell of every grid row
-are needed (every cell lies on a horizontal segment between those two), and of those only
-the vertices of their convex hull.
+h_S(θ) = max_{x∈S} x·n(θ) is the support function of S (`region_support`).
 
 F (eq. 3.11): F(r, θ) = 1 if r ≥ h_G(θ), 0 otherwise, G the cells labelled in-plate.
 
@@ -71,7 +68,10 @@ def hull_vertices(points: FloatArray) -> FloatArray:
 def region_support(region: NDArray[np.bool_], spec: GridSpec,
                    normals: FloatArray) -> FloatArray:
     """Support function of the cell centres where `region` is True (eq. 3.11's bound),
-    evaluated on the hull vertices of the row extremes only."""
+    evaluated on the hull vertices of the row extremes only: h_S equals the support function
+    of the convex hull of S, so only the leftmost and rightmost cell of every grid row are
+    needed (every cell lies on a horizontal segment between those two), and of those only
+    the vertices of their convex hull."""
     return support_function(hull_vertices(region_extremes(region, spec)), normals)
 
 

@@ -9,12 +9,10 @@ tangent pole is left:
     A:  (q²−k²)² · sin(ph)/p · cos(qh) + 4k²q² · sin(qh)/q · cos(ph) = 0
 
 Both sides are real for real or imaginary p, q (sin(vh)/v → sinh(|v|h)/|v|, cos → cosh);
-each term is divided by cosh(|p|h)·cosh(|q|h) and by k⁴ so nothing overflows. At each
-frequency the phase velocity of A0 is the only root below c_R (below the Kirchhoff
-velocity too), and S0 is the lowest symmetric root above c_R. Roots are bracketed on a
-velocity grid that is dense next to c_R (both modes approach it exponentially at high f·d)
-and refined with `scipy.optimize.brentq`. The group velocity is the implicit derivative
-of F(ω, k) = 0 along the curve, c_g = dω/dk = −(∂F/∂k)/(∂F/∂ω), by central differences.
+each term is divided by cosh(|p|h)·cosh(|q|h) and by k⁴ so nothing overflows. The phase
+velocity of A0 is the only root below c_R, S0 the lowest symmetric root above c_R; the
+group velocity is c_g = dω/dk = −(∂F/∂k)/(∂F/∂ω) along F(ω, k) = 0. `lamb_curves` gives k,
+phase and group velocity of both modes against frequency [Hz].
 """
 
 from __future__ import annotations
@@ -85,7 +83,12 @@ def _velocity_bounds(mode: str, material: Material, omega: FloatArray,
 
 def _phase_velocity(mode: str, material: Material, half_thickness: float,
                     omega: FloatArray) -> FloatArray:
-    """Bracket the root on a velocity grid (dense next to c_R), then brentq per frequency."""
+    """Bracket the root on a velocity grid (dense next to c_R), then brentq per frequency.
+
+    At each frequency the phase velocity of A0 is the only root below c_R (below the
+    Kirchhoff velocity too), and S0 is the lowest symmetric root above c_R; the grid is
+    dense next to c_R because both modes approach it exponentially at high f·d.
+    """
     lo, hi = _velocity_bounds(mode, material, omega, half_thickness)
     u = np.unique(np.concatenate([np.geomspace(1e-13, 1.0, 240), np.linspace(0.0, 1.0, 600)]))
     if mode == "A0":   # grid dense near the top (c → c_R from below), scanned upward
@@ -111,7 +114,8 @@ def _phase_velocity(mode: str, material: Material, half_thickness: float,
 
 def _group_velocity(mode: str, material: Material, half_thickness: float,
                     omega: FloatArray, k: FloatArray) -> FloatArray:
-    """c_g = dω/dk = −(∂F/∂k)/(∂F/∂ω) on the curve F(ω, k) = 0 (implicit derivative)."""
+    """c_g = dω/dk = −(∂F/∂k)/(∂F/∂ω) on the curve F(ω, k) = 0 (implicit derivative, by
+    central differences)."""
     eps, h = 1e-6, half_thickness
     f_w = (characteristic(mode, omega * (1 + eps), k, material, h)
            - characteristic(mode, omega * (1 - eps), k, material, h)) / (2 * eps * omega)

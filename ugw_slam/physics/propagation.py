@@ -69,8 +69,7 @@ class PropagationModel:
         band = slice(int(strong[0]), int(strong[-1]) + 1)
         f_band = freqs[band]
         # Solve Rayleigh–Lamb on 256 frequencies and spline k onto the bins against √f, in
-        # which both k_A0 ∝ √f and k_S0 ∝ f are smooth down to f → 0 (phase error < 1 mrad
-        # over a 4 m round trip).
+        # which both k_A0 ∝ √f and k_S0 ∝ f are smooth down to f → 0 (see docs/decisions.md).
         if len(f_band) <= 256:
             curves = lamb_curves(self.material, self.thickness, f_band)
             k = {m: curves.wavenumber[m] / self.velocity_scale for m in MODES}

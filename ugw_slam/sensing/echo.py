@@ -4,8 +4,8 @@
     z(r)  = |z'(r) + j·H(z')(r)|                       (3.2)
 
 The dictionary of unit-norm atoms ẑ(r)/‖ẑ(r)‖ is computed once per r grid, so eq. 3.1 for
-all r is one dense matrix-vector product with the unit-norm record z/‖z‖ (float32: half the
-memory traffic of float64, and z'(r) is exact to ~10⁻⁶).
+all r is one dense float32 matrix-vector product with the unit-norm record z/‖z‖
+(`Correlator`; float32: see docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ class Correlator:
     """Eq. 3.1 over a fixed r grid: z'(r) = D̂ z / ‖z‖ with D̂ the unit-norm dictionary.
 
     `blank` is the number of leading samples the crosstalk window zeroes: for a record that
-    is zero there, those dictionary columns are skipped (exact, and ≈ 5 % less memory
-    traffic at the default window); any other record uses the whole dictionary.
+    is zero there, those dictionary columns are skipped (exact; see docs/decisions.md); any
+    other record uses the whole dictionary.
     """
 
     def __init__(self, r_grid: FloatArray, atoms: FloatArray, blank: int = 0) -> None:

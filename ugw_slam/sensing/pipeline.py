@@ -5,16 +5,7 @@ t = 0 with a smooth window, as the lab did (this is what limits detection below 
 correlate with the propagation model over the r grid (eq. 3.1); take the Hilbert envelope
 (eq. 3.2); decide "no echo" when the envelope never rises above `no_echo_sigma` times the
 std that white noise alone gives z'(r) (1/√Σw², w the window); else run the first-echo
-detector.
-
-Signal checks (each a `SignalError` naming the problem): not 1-D real numbers (complex,
-boolean, object, string and masked arrays are refused), empty, NaN/inf, a stated sampling
-rate that is not a number or differs from the pipeline's, fewer samples than one
-record (`signal.record_duration × signal.sampling_rate`), constant, or clipped (after the
-crosstalk window, three or more samples exactly at the largest magnitude, two of them
-adjacent; a clipped direct wave is harmless and accepted). A longer
-record is cut to one record. A record that is zero after the window is a documented
-"no echo" (`first_echo` None).
+detector. `SensingPipeline.prepare` lists the signal checks.
 """
 
 from __future__ import annotations
@@ -28,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import ConfigError, SignalError
 from ugw_slam.physics.propagation import PropagationModel
-from ugw_slam.sensing.detectors import FirstEchoDetector, ProminenceDetector, PursuitDetector
+from ugw_slam.sensing.detectors import DETECTOR_REGISTRY, FirstEchoDetector
 from ugw_slam.sensing.echo import Correlator, crosstalk_window, envelope
 from ugw_slam.sensing.observation import EchoObservation
 
@@ -50,8 +41,7 @@ def r_grid_from_config(cfg: Config) -> FloatArray:
 
 
 #: echoes an observation keeps: d* and the next one, the most a backend hears
-#: (backends.base.heard_echoes); refining every accepted echo took the pursuit detector
-#: 0.34 instead of 0.19 ms per record (prominence 0.16 instead of 0.09 ms)
+#: (ugw_slam.estimation.base.heard_echoes; docs/decisions.md)
 ECHOES_KEPT = 2
 
 
@@ -108,7 +98,17 @@ class SensingPipeline:
         self._full = slice(int(full[0]), int(full[-1]) + 1) if contiguous else full
 
     def prepare(self, signal: ArrayLike, sampling_rate: float | None = None) -> FloatArray:
-        """Validated, windowed record of `n_samples` (raises SignalError, see module doc)."""
+        """Validated, windowed record of `n_samples` (raises SignalError).
+
+        Signal checks (each a `SignalError` naming the problem): not 1-D real numbers
+        (complex, boolean, object, string and masked arrays are refused), empty, NaN/inf, a
+        stated sampling rate that is not a number or differs from the pipeline's, fewer
+        samples than one record (`signal.record_duration × signal.sampling_rate`), constant,
+        or clipped (after the crosstalk window, three or more samples exactly at the largest
+        magnitude, two of them adjacent; a clipped direct wave is harmless and accepted). A
+        longer record is cut to one record. A record that is zero after the window is a
+        documented "no echo" (`first_echo` None).
+        """
         z = _validated(signal, self.n_samples, self.sampling_rate, sampling_rate)
         _check_clipping(z[self._full])
         return z * self.window
@@ -148,17 +148,13 @@ class SensingPipeline:
 
 
 def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDetector:
-    """The detector called `name` for this configuration and r grid."""
-    if name == "prominence":
-        return ProminenceDetector(correlator.r_grid, cfg.sensing.prominence_percentile)
-    if name == "pursuit":
-        return PursuitDetector(correlator.r_grid, correlator.gram,
-                               cfg.sensing.pursuit_iterations,
-                               cfg.sensing.pursuit_relative_threshold)
-    raise ConfigError(f"sensing.detector: must be one of {', '.join(DETECTORS)}; got {name!r}")
+    """The detector registered as `name` for this configuration and r grid (ConfigError
+    naming sensing.detector and the known names otherwise)."""
+    return DETECTOR_REGISTRY.get(name).factory.from_config(cfg, correlator)
 
 
-DETECTORS = ("pursuit", "prominence")
+#: the registered detector names (pursuit, prominence)
+DETECTORS = DETECTOR_REGISTRY.names()
 _PIPELINES: dict[tuple, SensingPipeline] = {}
 _CORRELATORS: dict[tuple, Correlator] = {}
 

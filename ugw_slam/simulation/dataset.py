@@ -1,29 +1,17 @@
-"""Synthetic format-v1 datasets from the pulse-echo simulator.
+"""Synthetic format-v1 datasets from the pulse-echo simulator (paths: `simulate_dataset`).
 
 A path is a sequence of true robot poses (x, y, yaw) in the world frame, which plays the
-tracker's frame (DESIGN.md: the simulated world frame is the tracker's frame); the sensor
-sits at pose ∘ sensor_offset. At every pose the file gets:
-
-- z(t) from `PulseEchoSimulator` at the true sensor position (the simulator carries the SNR,
-  S0, second-order echoes, crosstalk, outliers and the model mismatch
-  simulation.velocity_scale; the file's velocity attributes are the nominal material's, so
-  a mismatch stays a mismatch when the file is processed);
+tracker's frame (DESIGN.md); the sensor sits at pose ∘ sensor_offset. Per pose the file gets:
+- z(t) from `PulseEchoSimulator` at the true sensor position (SNR, S0, second-order echoes,
+  crosstalk, outliers and the model mismatch simulation.velocity_scale; the file's velocity
+  attributes are the nominal material's, so a mismatch stays a mismatch when processed);
 - a tracker pose: the true pose plus N(0, simulation.tracker_position_noise²) per axis and
   N(0, simulation.tracker_yaw_noise_deg²) in yaw, or a NaN row with probability
   simulation.tracker_dropout_rate;
-- an odometry pose o_k = o_{k−1} ∘ (u_k + ε_k), o_0 = 0, u_k the true increment between
-  consecutive poses and ε_k ~ N(0, diag(σ²)) with σ from `odometry_sigmas`
-  (backend.odometry_translation_noise of the distance, backend.odometry_rotation_noise_deg_per_m
-  per metre): the drift the backends model;
+- an odometry pose o_k = o_{k−1} ∘ (u_k + ε_k), o_0 = 0, u_k the true increment, ε_k ~
+  N(0, diag(σ²)), σ from `odometry_sigmas` (backend.odometry_translation_noise of the
+  distance, backend.odometry_rotation_noise_deg_per_m per metre): the drift backends model;
 - the time: path length / robot.max_speed.
-
-Paths: ``lawnmower`` — boustrophedon rows of the sensor along the plate's long side, joined by
-semicircular turns, `margin` from the edges, `spacing` between rows, one measurement every
-`step` of sensor travel, heading along the path. ``explore`` — the true sensor positions
-``trace.sensor_xy`` of a `ugw explore` run, read from its result.json (ugw_slam never imports
-explorer, so the run is handed over as data), on that run's ``plate_true``; heading along the
-path, recorded as the particle robot (sensor offset 0); the records are simulated afresh at
-those positions with this configuration's signal and noise (result.json holds no records).
 """
 
 from __future__ import annotations
@@ -38,8 +26,8 @@ from numpy.typing import NDArray
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import GeometryError, UgwError
 from ugw_slam.core.geometry import Plate, plate_to_world, sensor_position, wrap_angle
+from ugw_slam.core.se2 import between, compose
 from ugw_slam.estimation.base import odometry_sigmas
-from ugw_slam.estimation.echo_model import between, compose
 from ugw_slam.io.dataset import DatasetMeta, DatasetWriter
 from ugw_slam.io.measurement import Measurement
 from ugw_slam.physics.excitation import tone_burst
@@ -177,6 +165,15 @@ def simulate_dataset(config: Config, out: str | Path, *, path: str = "lawnmower"
                      explore_result: str | Path | None = None,
                      overwrite: bool = False) -> SimulatedDataset:
     """Write a format-v1 file of the simulated run (module docstring) and return its truth.
+
+    Paths: ``lawnmower`` — boustrophedon rows of the sensor along the plate's long side,
+    joined by semicircular turns, `margin` from the edges, `spacing` between rows, one
+    measurement every `step` of sensor travel, heading along the path. ``explore`` — the
+    true sensor positions ``trace.sensor_xy`` of a `ugw explore` run, read from its
+    result.json (ugw_slam never imports explorer, so the run is handed over as data), on
+    that run's ``plate_true``; heading along the path, recorded as the particle robot
+    (sensor offset 0); the records are simulated afresh at those positions with this
+    configuration's signal and noise (result.json holds no records).
 
     `margin`, `spacing` [m] shape the lawn-mower path on the [plate]; `step` defaults to
     explorer.measure_step. `explore_result` is the result.json of the `ugw explore` run whose

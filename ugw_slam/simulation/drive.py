@@ -13,8 +13,8 @@ from numpy.typing import ArrayLike, NDArray
 from ugw_slam.core.config import BackendConfig
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate, as_points, sensor_position
+from ugw_slam.core.se2 import as_pose, between
 from ugw_slam.estimation.base import FloatArray, PoseBackend, as_offset, odometry_sigmas
-from ugw_slam.estimation.echo_model import as_pose, between
 
 
 @dataclass(frozen=True)

@@ -1,26 +1,12 @@
 """Pulse-echo simulator: the raw record z(t) a co-located transducer pair receives on a plate.
 
 The plate is any convex polygon (a rotated, offset rectangle in practice). Echo paths come
-from image sources of the sensor position p:
-
-- first order: the mirror image of p in every edge line, where the perpendicular foot lies
-  on the edge segment; round trip 2·d_k, i.e. reflector distance r = d_k;
-- second order: the image of a first-order image in another edge, kept when the unfolded
-  ray hits both edge segments (corner double bounces, r = distance to the corner for a right
-  angle, where both bounce orders give one image; opposite edges, r = the plate's width,
-  one image per order). Coincident images are counted once.
-
-Every path is a reflector at distance r = |p − image|/2 in the true propagation model
-(`ugw_slam.physics.propagation`: A0 + S0 with the true mode weights, optionally a velocity scale
-for model mismatch), summed in the frequency domain with reflection coefficient 1 (no
-mode conversion: a straight free edge at normal incidence keeps the mode's symmetry).
-The reference amplitude is the peak of the strongest single-path echo, the nearest
-edge's. To the echoes are added: the direct crosstalk (the burst through a first-order
-ring-down 1/(1 + iωτ), `crosstalk_amplitude` × the reference, from t = 0; the sensing
-pipeline removes it with a smooth window, which is what limits detection below ≈ 13-15
-cm); white Gaussian noise with std = reference · 10^(−SNR/20); and,
-with the given probabilities, an outlier: a spurious echo (reflection coefficient 1, at a
-uniform 30-90 % of the nearest distance) or a dropped echo (the nearest edge's own).
+from image sources of the sensor position p, first and second order (`echoes`); every path
+is a reflector at distance r = |p − image|/2 in the true propagation model
+(`ugw_slam.physics.propagation`: A0 + S0 with the true mode weights, optionally a velocity
+scale for model mismatch), summed in the frequency domain with reflection coefficient 1.
+`PulseEchoSimulator.measure` adds the direct crosstalk, white noise at a given SNR and,
+with given probabilities, a spurious or a dropped echo.
 """
 
 from __future__ import annotations
@@ -104,7 +90,15 @@ class PulseEchoSimulator:
         return (t >= -_TOL) & (t <= 1.0 + _TOL)
 
     def echoes(self, sensor_xy: ArrayLike) -> tuple[FloatArray, NDArray[np.int_]]:
-        """Reflector distances r [m] of all echo paths and their order (1 or 2)."""
+        """Reflector distances r [m] of all echo paths and their order (1 or 2).
+
+        First order: the mirror image of p in every edge line, where the perpendicular foot
+        lies on the edge segment; round trip 2·d_k, i.e. reflector distance r = d_k. Second
+        order: the image of a first-order image in another edge, kept when the unfolded ray
+        hits both edge segments (corner double bounces, r = distance to the corner for a
+        right angle, where both bounce orders give one image; opposite edges, r = the
+        plate's width, one image per order). Coincident images are counted once.
+        """
         p = as_points(sensor_xy, "sensor_xy")
         if p.shape[0] != 1:
             raise GeometryError(f"sensor_xy: expected one position, got {p.shape[0]}")
@@ -149,6 +143,15 @@ class PulseEchoSimulator:
                 rng: np.random.Generator | None = None) -> FloatArray:
         """Raw record z(t) (float64, `model.n_samples` at `model.sampling_rate`).
 
+        Every echo path has reflection coefficient 1 (no mode conversion: a straight free
+        edge at normal incidence keeps the mode's symmetry). The reference amplitude is the
+        peak of the strongest single-path echo, the nearest edge's. Added to the echoes:
+        the direct crosstalk (the burst through a first-order ring-down 1/(1 + iωτ),
+        `crosstalk_amplitude` × the reference, from t = 0; the sensing pipeline removes it
+        with a smooth window, which is what limits detection below ≈ 13-15 cm); white
+        Gaussian noise with std = reference · 10^(−SNR/20); and, with the given
+        probabilities, an outlier: a spurious echo (reflection coefficient 1, at a uniform
+        30-90 % of the nearest distance) or a dropped echo (the nearest edge's own).
         With `rng=None` the record is noise-free and has no outliers.
         """
         r, order = self.echoes(sensor_xy)

@@ -6,28 +6,8 @@ Detection uses `cv2.aruco.ArucoDetector`; each rigid bundle of tags is a `cv2.ar
 `estimatePose*` helpers no longer exist in OpenCV 5. Alvar's own codes are not in OpenCV's
 dictionaries, so bundles are printed as ArUco or AprilTag (scripts/make_tag_bundle.py).
 
-Frames (right-handed, metres). T_A_B is the 4×4 pose of frame B expressed in frame A, so a
-point maps as p_A = T_A_B p_B.
-
-- C, camera: OpenCV optical frame, x right, y down, z along the optical axis.
-- B, reference bundle: the printed sheet of the fixed bundle near the plate; origin at the
-  bundle's (0, 0), x to the right of the upright print, y up the print, z out of the paper.
-  Tag centres `TagBundle.centers` are given in this frame. T_C_B comes from solvePnP.
-- M, master tag: the master tag's centre, axes parallel to B; T_B_M is a translation by the
-  master's centre (identity when the master sits at the bundle origin, the default).
-- P, plate: origin at the plate's bottom-left corner, x along the long side, z out of the
-  top face. The measured placement of the master tag, `master_in_plate` = (x, y, z, yaw),
-  is T_P_M, so T_M_P = T_P_M⁻¹ (the master's "known offset from the plate corner").
-- T, robot bundle: the sheet of tags on the robot, defined like B; T_C_T from solvePnP.
-- R, robot: the rotation centre projected on the plate, x forward, z up; the mounting of the
-  robot bundle `bundle_in_robot` = (x, y, z, yaw) is T_R_T.
-- S, sensor: the transducer midpoint, T_R_S = translation by `sensor_offset` (32 cm ahead).
-
-Chain: T_C_P = T_C_B · T_B_M · T_M_P;  T_C_R = T_C_T · T_R_T⁻¹;  T_P_R = T_C_P⁻¹ · T_C_R;
-T_P_S = T_P_R · T_R_S. The reported pose is (x, y, yaw) of T_P_R, yaw = atan2(R₁₀, R₀₀).
-
-The camera is assumed fixed: when the reference bundle is not visible, the last T_C_P is
-reused and the reading is DEGRADED.
+`ArucoPoseSource` gives the frames (camera, bundles, plate, robot, sensor) and the transform
+chain from the camera to the plate frame.
 """
 
 from __future__ import annotations
@@ -174,10 +154,37 @@ class BundlePose:
 
 
 class ArucoPoseSource:
-    """Robot pose in the plate frame from camera frames (see the module docstring's chain).
+    """Robot pose in the plate frame from camera frames (the chain below).
 
     `frames` yields (timestamp, image); `latest()` takes the next frame. `estimate(image, t)`
     is the per-frame core.
+
+    Frames (right-handed, metres). T_A_B is the 4×4 pose of frame B expressed in frame A,
+    so a point maps as p_A = T_A_B p_B.
+
+    - C, camera: OpenCV optical frame, x right, y down, z along the optical axis.
+    - B, reference bundle: the printed sheet of the fixed bundle near the plate; origin at
+      the bundle's (0, 0), x to the right of the upright print, y up the print, z out of the
+      paper. Tag centres `TagBundle.centers` are given in this frame. T_C_B comes from
+      solvePnP.
+    - M, master tag: the master tag's centre, axes parallel to B; T_B_M is a translation by
+      the master's centre (identity when the master sits at the bundle origin, the default).
+    - P, plate: origin at the plate's bottom-left corner, x along the long side, z out of the
+      top face. The measured placement of the master tag, `master_in_plate` =
+      (x, y, z, yaw), is T_P_M, so T_M_P = T_P_M⁻¹ (the master's "known offset from the plate
+      corner").
+    - T, robot bundle: the sheet of tags on the robot, defined like B; T_C_T from solvePnP.
+    - R, robot: the rotation centre projected on the plate, x forward, z up; the mounting of
+      the robot bundle `bundle_in_robot` = (x, y, z, yaw) is T_R_T.
+    - S, sensor: the transducer midpoint, T_R_S = translation by `sensor_offset` (32 cm
+      ahead).
+
+    Chain: T_C_P = T_C_B · T_B_M · T_M_P;  T_C_R = T_C_T · T_R_T⁻¹;
+    T_P_R = T_C_P⁻¹ · T_C_R;  T_P_S = T_P_R · T_R_S. The reported pose is (x, y, yaw) of
+    T_P_R, yaw = atan2(R₁₀, R₀₀).
+
+    The camera is assumed fixed: when the reference bundle is not visible, the last T_C_P is
+    reused and the reading is DEGRADED.
     """
 
     def __init__(self, settings: ArucoSettings,

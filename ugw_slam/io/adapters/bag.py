@@ -1,22 +1,8 @@
 """Pose source replaying recorded tracker messages from ROS 1 / ROS 2 bags (rosbags).
 
-Supported message types on the chosen topic:
-
-- ``ar_track_alvar_msgs/AlvarMarkers``: each marker's ``pose`` (PoseStamped in the camera
-  frame); `robot` is the robot bundle's marker id and `reference` the master tag's id;
-- ``tf2_msgs/TFMessage``: transforms parent → child; `robot` and `reference` are child frame
-  names (e.g. "ar_marker_4", "ar_marker_0");
-- ``geometry_msgs/PoseStamped``: the robot bundle's pose; `reference` must be None.
-
-Frames as in aruco.py: the message gives T_F_T (robot bundle T in the message frame F) and,
-for Alvar/TF with a `reference`, T_F_M (master tag). Then
-
-    T_P_R = T_P_M · T_F_M⁻¹ · T_F_T · T_R_T⁻¹,
-
-with T_P_M = `master_in_plate` and T_R_T = `bundle_in_robot`. With `reference = None` the
-message frame F is taken to be the master-tag frame M (T_F_M = I); zero offsets then make the
-messages' own frame the plate frame. The camera is assumed fixed: a message without the
-reference reuses the last T_F_M and the reading is DEGRADED.
+`BagPoseSource` reads ``ar_track_alvar_msgs/AlvarMarkers``, ``tf2_msgs/TFMessage`` or
+``geometry_msgs/PoseStamped`` messages of one topic and maps them to the plate frame
+(T_P_R = T_P_M · T_F_M⁻¹ · T_F_T · T_R_T⁻¹; its docstring gives the frames).
 
 rosbags' ROS 1 store has no tf2_msgs/TFMessage and no store has the Alvar messages, so
 `register_types` adds them (ROS 1 bags also carry their own definitions, which AnyReader uses).
@@ -109,7 +95,27 @@ class BagSettings:
 
 class BagPoseSource:
     """All tracker readings of one topic, in time order; `latest()` replays them one by one
-    and `at(t)` gives the last reading at or before t. `raw[i]` is the message's T_F_T."""
+    and `at(t)` gives the last reading at or before t. `raw[i]` is the message's T_F_T.
+
+    Supported message types on the chosen topic:
+
+    - ``ar_track_alvar_msgs/AlvarMarkers``: each marker's ``pose`` (PoseStamped in the
+      camera frame); `robot` is the robot bundle's marker id and `reference` the master
+      tag's id;
+    - ``tf2_msgs/TFMessage``: transforms parent → child; `robot` and `reference` are child
+      frame names (e.g. "ar_marker_4", "ar_marker_0");
+    - ``geometry_msgs/PoseStamped``: the robot bundle's pose; `reference` must be None.
+
+    Frames as in `aruco.ArucoPoseSource`: the message gives T_F_T (robot bundle T in the
+    message frame F) and, for Alvar/TF with a `reference`, T_F_M (master tag). Then
+
+        T_P_R = T_P_M · T_F_M⁻¹ · T_F_T · T_R_T⁻¹,
+
+    with T_P_M = `master_in_plate` and T_R_T = `bundle_in_robot`. With `reference = None`
+    the message frame F is taken to be the master-tag frame M (T_F_M = I); zero offsets then
+    make the messages' own frame the plate frame. The camera is assumed fixed: a message
+    without the reference reuses the last T_F_M and the reading is DEGRADED.
+    """
 
     def __init__(self, settings: BagSettings) -> None:
         self.settings = settings

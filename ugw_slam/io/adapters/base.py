@@ -16,6 +16,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from ugw_slam.core.registry import Registry
+
 
 @dataclass(frozen=True)
 class Acquired:
@@ -79,6 +81,12 @@ class PoseSource(Protocol):
     """The most recent robot pose from an external tracker."""
 
     def latest(self) -> PoseReading: ...
+
+
+#: the acquisitions and pose sources a lab TOML may name (lab.acquisition, lab.pose); a
+#: component's factory is its adapter class (or a stand-in that imports it when called)
+ACQUISITION_REGISTRY: Registry[Acquisition] = Registry("acquisition", "lab.acquisition")
+POSE_SOURCE_REGISTRY: Registry[PoseSource] = Registry("pose_source", "lab.pose")
 
 
 @runtime_checkable

@@ -1,20 +1,9 @@
 """The lab TOML: which adapter plays each role, and its settings (docs/hardware.md).
 
-Everything lives under one ``[lab]`` table so the file can sit beside (or inside) a run's
-configuration without touching `ugw_slam.core.config`:
-
-    [lab]
-    acquisition = "nidaq"          # simulated | nidaq
-    pose = "aruco"                 # simulated | aruco | bag
-    robot = "manual"               # simulated | manual
-    [lab.nidaq]   ...  NidaqSettings fields
-    [lab.aruco]   ...  ArucoSettings fields (+ camera = 0 | "url", or images = [...])
-    [lab.aruco.reference] / [lab.aruco.robot]   TagBundle fields
-    [lab.bag]     ...  BagSettings fields
-    [lab.manual]  ...  ManualSettings fields
-
-The settings classes live in their adapter modules; this loader only needs the standard
-library, so naming a section whose library is missing fails only when that adapter is opened.
+Everything lives under one ``[lab]`` table (`LabSettings` shows its layout) so the file can sit
+beside (or inside) a run's configuration without touching `ugw_slam.core.config`. The
+settings classes live in their adapter modules; this loader only needs the standard library,
+so naming a section whose library is missing fails only when that adapter is opened.
 """
 
 from __future__ import annotations
@@ -27,14 +16,43 @@ from pathlib import Path
 from typing import Any
 
 from ugw_slam.core.errors import ConfigError, UgwError
+from ugw_slam.core.registry import registry
 
-ROLES = {"acquisition": ("simulated", "nidaq"), "pose": ("simulated", "aruco", "bag"),
-         "robot": ("simulated", "manual")}
+#: lab role -> the registry role whose names it may take (`ugw_slam.io.adapters.base`)
+REGISTERED_ROLES = {"acquisition": "acquisition", "pose": "pose_source"}
+#: the robots a lab file may name (the live loop builds them: twin or `manual.ManualRobot`)
+ROBOTS = ("simulated", "manual")
+#: the lab roles, in the order of the [lab] keys
+ROLE_KEYS = ("acquisition", "pose", "robot")
+#: the twins are built by the live loop and take no [lab.<name>] table
+SIMULATED = "simulated"
+
+
+def kinds(role: str) -> tuple[str, ...]:
+    """The adapter names lab.<role> may take (acquisition, pose: from the registries)."""
+    return ROBOTS if role == "robot" else registry(REGISTERED_ROLES[role]).names()
+
+
+def table_names() -> tuple[str, ...]:
+    """The adapters that may have a [lab.<name>] settings table: every one but the twins."""
+    names = (n for role in ROLE_KEYS for n in kinds(role) if n != SIMULATED)
+    return tuple(dict.fromkeys(names))
 
 
 @dataclass(frozen=True)
 class LabSettings:
-    """Adapter choice per role plus the raw tables of each adapter's settings."""
+    """Adapter choice per role plus the raw tables of each adapter's settings:
+
+        [lab]
+        acquisition = "nidaq"          # simulated | nidaq
+        pose = "aruco"                 # simulated | aruco | bag
+        robot = "manual"               # simulated | manual
+        [lab.nidaq]   ...  NidaqSettings fields
+        [lab.aruco]   ...  ArucoSettings fields (+ camera = 0 | "url", or images = [...])
+        [lab.aruco.reference] / [lab.aruco.robot]   TagBundle fields
+        [lab.bag]     ...  BagSettings fields
+        [lab.manual]  ...  ManualSettings fields
+    """
 
     acquisition: str = "simulated"
     pose: str = "simulated"
@@ -42,9 +60,10 @@ class LabSettings:
     tables: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for role, kinds in ROLES.items():
-            if getattr(self, role) not in kinds:
-                raise ConfigError(f"lab.{role}: must be one of {', '.join(kinds)}; "
+        for role in ROLE_KEYS:
+            known = kinds(role)
+            if getattr(self, role) not in known:
+                raise ConfigError(f"lab.{role}: must be one of {', '.join(known)}; "
                                   f"got {getattr(self, role)!r}")
 
     @classmethod
@@ -52,12 +71,13 @@ class LabSettings:
         lab = data.get("lab", {})
         if not isinstance(lab, dict):
             raise ConfigError(f"{source}: [lab] must be a table")
-        roles = {k: v for k, v in lab.items() if k in ROLES}
-        tables = {k: v for k, v in lab.items() if k not in ROLES}
+        roles = {k: v for k, v in lab.items() if k in ROLE_KEYS}
+        tables = {k: v for k, v in lab.items() if k not in ROLE_KEYS}
+        known = table_names()
         for name, table in tables.items():
-            if name not in ("nidaq", "aruco", "bag", "manual") or not isinstance(table, dict):
+            if name not in known or not isinstance(table, dict):
                 raise ConfigError(f"{source}: lab.{name}: unknown key or not a table "
-                                  "(known: acquisition, pose, robot, nidaq, aruco, bag, manual)")
+                                  f"(known: {', '.join(ROLE_KEYS + known)})")
         try:
             return cls(tables=tables, **roles)
         except ConfigError as exc:

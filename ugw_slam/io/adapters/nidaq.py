@@ -4,11 +4,7 @@ One acquisition = a finite AO burst on the emitter and a finite AI record on the
 hardware-synchronised: the AO task's start trigger is the AI task's start trigger
 (``/<device>/ai/StartTrigger``), so the burst leaves on the same sample-clock edge that starts
 the record. AO is started first (it then waits for the trigger), AI second (it fires).
-
-Rates: the requested AI and AO rates are checked against the task's `samp_clk_max_rate` for
-the configured channels before timing is set, and the coerced `samp_clk_rate` is read back
-afterwards; `Acquired.sampling_rate` is the coerced AI rate. The USB-6341's AI maximum is
-500 kS/s (one channel), below the 1.25 MHz of the thesis, and the error says so.
+`NidaqAcquisition` describes the sampling-rate checks.
 
 nidaqmx is imported here only; without the NI driver `nidaqmx.Task()` raises
 `DaqNotFoundError`, which is not a `DaqError`, so every `nidaqmx.errors.Error` is caught and
@@ -27,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import HardwareError
-from ugw_slam.io.adapters.base import Acquired
+from ugw_slam.io.adapters.base import ACQUISITION_REGISTRY, Acquired
 
 USB_6341_AI_MAX_RATE = 500e3
 THESIS_SAMPLING_RATE = 1.25e6
@@ -95,6 +91,7 @@ def _check_rate(kind: str, requested: float, maximum: float, device: str) -> Non
                             f"device maximum {maximum:g} S/s{hint}")
 
 
+@ACQUISITION_REGISTRY.register("nidaq", params=NidaqSettings)
 class NidaqAcquisition:
     """Burst-and-record acquisition on an NI DAQ; use as a context manager (closes the tasks).
 
@@ -102,6 +99,12 @@ class NidaqAcquisition:
     Hann-windowed tone burst of the sensing layer); it is scaled by `settings.amplitude` and
     followed by one 0 V sample so the output rests at zero. Any DAQmx error closes both tasks
     (the next `acquire` says so); open a new acquisition to retry.
+
+    Rates: the requested AI and AO rates are checked against the task's `samp_clk_max_rate`
+    for the configured channels before timing is set, and the coerced `samp_clk_rate` is read
+    back afterwards; `Acquired.sampling_rate` is the coerced AI rate. The USB-6341's AI
+    maximum is 500 kS/s (one channel), below the 1.25 MHz of the thesis, and the error says
+    so.
     """
 
     def __init__(self, settings: NidaqSettings, excitation: ArrayLike) -> None:

@@ -21,6 +21,8 @@ from numpy.typing import ArrayLike, NDArray
 from ugw_slam.core.errors import GeometryError, SignalError
 from ugw_slam.core.geometry import sensor_position, wrap_angle
 from ugw_slam.io.adapters.base import (
+    ACQUISITION_REGISTRY,
+    POSE_SOURCE_REGISTRY,
     Acquired,
     PoseQuality,
     PoseReading,
@@ -44,6 +46,7 @@ class SimulatedClock:
         self._t += float(dt)
 
 
+@ACQUISITION_REGISTRY.register("simulated")
 class SimulatedAcquisition:
     """Acquisition twin: `signal_function(t)` gives the record; the clock advances by
     `record_duration` per acquisition."""
@@ -66,6 +69,7 @@ class SimulatedAcquisition:
         return Acquired(signal=z, sampling_rate=self.sampling_rate, timestamp=t)
 
 
+@POSE_SOURCE_REGISTRY.register("simulated")
 class SimulatedPoseSource:
     """Pose-source twin: `pose_function(t)` plus N(0, σ²) noise; LOST with `dropout_rate`."""
 

@@ -1,0 +1,83 @@
+"""The record of one exploration run, as result.json holds it (DESIGN.md schema).
+
+The engine fills the beliefs (plate estimate, distances, echoes, counts); the simulated world
+(or the live loop's recorder) fills the truth (true plate, coverage, true sensor positions,
+closest approach, true trajectory). Lists hold one entry per measurement, world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ugw_slam.core.geometry import Plate
+
+
+@dataclass
+class ExplorationResult:
+    """One exploration run; lists hold one entry per measurement (world frame)."""
+
+    strategy: str
+    grid: str
+    backend: str
+    seed: int
+    plate_true: Plate | None
+    plate_estimate: Plate | None
+    distance_m: list[float]
+    coverage: list[float]
+    error_coverage: list[float]
+    sensor_xy: list[list[float]]
+    echo_m: list[float | None]
+    min_edge_distance_m: float
+    stopped_because: str
+    steps: int
+    robot: str = "particle"
+    replans: int = 0
+    echoes_rejected: int = 0
+    unreachable_frontiers: int = 0
+    # SLAM mode only: (N, 3) estimated and true robot poses at the measurements, the SLAM
+    # errors of `slam_errors`, the numbers of map rebuilds and of landmark re-seedings
+    trajectory_estimate: list[list[float]] | None = None
+    trajectory_true: list[list[float]] | None = None
+    slam: dict[str, float] | None = None
+    rebuilds: int = 0
+    reseeds: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        """The result.json schema of DESIGN.md (plus robot and replans); SLAM runs add
+        ate_rmse_m and max_corner_error_m (world frame, the targets), their SE(2)-aligned
+        values, and the estimated and true trajectories."""
+        out = {
+            "strategy": self.strategy, "grid": self.grid, "backend": self.backend,
+            "seed": self.seed, "robot": self.robot,
+            "plate_true": (self.plate_true.to_json() if self.plate_true is not None
+                           else {"corners": None}),
+            "plate_estimate": (self.plate_estimate.to_json() if self.plate_estimate is not None
+                               else {"corners": None}),
+            "trace": {"distance_m": self.distance_m, "coverage": self.coverage,
+                      "error_coverage": self.error_coverage, "sensor_xy": self.sensor_xy,
+                      "echo_m": self.echo_m},
+            "min_edge_distance_m": self.min_edge_distance_m,
+            "distance_m": self.distance_m[-1] if self.distance_m else 0.0,
+            "coverage": self.coverage[-1] if self.coverage else 0.0,
+            "steps": self.steps, "stopped_because": self.stopped_because,
+            "replans": self.replans, "echoes_rejected": self.echoes_rejected,
+            "unreachable_frontiers": self.unreachable_frontiers,
+        }
+        if self.slam is not None:
+            out.update({
+                "ate_rmse_m": self.slam["ate_raw_m"],
+                "max_corner_error_m": _finite_or_none(self.slam["corner_raw_m"]),
+                "ate_rmse_aligned_m": self.slam["ate_m"],
+                "max_corner_error_aligned_m": _finite_or_none(self.slam["corner_m"]),
+                "map_rebuilds": self.rebuilds, "landmark_reseeds": self.reseeds,
+                "trajectory": {"frame": "world", "pose": "robot (x, y, yaw)",
+                               "estimate": self.trajectory_estimate,
+                               "true": self.trajectory_true}})
+        return out
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if np.isfinite(value) else None

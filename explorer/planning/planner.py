@@ -1,0 +1,261 @@
+"""Frontier planning (thesis Algorithm 2, sec. 3.1.5–3.1.6): frontiers → valid points →
+strategy → safe path, with the points the sensor cannot approach set aside.
+
+- The safe region is the in-plate cells whose clearance bound keeps the safety margin
+  (`safe_cells`); a candidate is a frontier point that passes ValidPoints (R ≥ ρ) and that
+  some safe motion brings at least Δ = explorer.measure_step closer (`approachable`).
+- A goal the path planner cannot serve is set aside and the strategy asked again. Standing
+  at the margin, the valid points within 2ρ that no safe motion brings closer are set
+  aside: the sensor is as close to them as it may come. A set-aside point is readmitted
+  before the run stops when the safe region has come Δ closer to it since.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from explorer.planning.frontiers import Frontiers, extract_frontiers, point_is_valid
+from explorer.planning.motion import (
+    Path,
+    ReachMap,
+    approachable,
+    path_clear,
+    plan_path,
+    reach_gap,
+    safe_cells,
+)
+from explorer.planning.strategies import PlanningContext, Strategy
+from ugw_slam.core.config import Config, ExplorerConfig
+from ugw_slam.core.geometry import Plate
+from ugw_slam.mapping.gated import GatedMaps
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+STOP_NO_VALID = "no_valid_frontier"
+
+
+def blind_range(config: Config) -> float:
+    """Distance below which the sensing cannot see the first echo: the crosstalk window
+    removes everything before sensing.crosstalk_window_start, and an A0 echo from an edge at
+    r arrives at 2r/c_g (group velocity at the centre frequency)."""
+    from ugw_slam.physics.dispersion import lamb_curves
+    from ugw_slam.physics.material import Material
+
+    curves = lamb_curves(Material.from_config(config.material), config.plate.thickness,
+                         [config.signal.center_frequency])
+    return float(curves.group_velocity["A0"][0]) * config.sensing.crosstalk_window_start / 2
+
+
+def safety_margin(config: Config) -> float:
+    """explorer.safety_margin, or by default the blind range + 1.5 cm: closer to an edge
+    the nearest echo vanishes, the detector reports a farther edge and no bound holds."""
+    if config.explorer.safety_margin is not None:
+        return config.explorer.safety_margin
+    return blind_range(config) + 0.015
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A goal and the safe sensor path to it."""
+
+    goal: FloatArray
+    path: Path
+
+
+def planning_context(maps: GatedMaps, candidates: FloatArray, sensor_xy: FloatArray,
+                     plate_estimate: Plate | None, heading: float | None,
+                     echoes: FloatArray | None) -> PlanningContext:
+    """The one builder of `PlanningContext`: the maps' grid and beliefs, no truth."""
+    return PlanningContext(candidates, sensor_xy, maps.mapper.probability, maps.spec,
+                           plate_estimate, heading, echoes)
+
+
+class SetAside:
+    """Frontier cells set aside as unreachable, with the distance from each to the sensor's
+    safe component when it was set aside (for `FrontierPlanner.readmit`)."""
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.cells = np.zeros(shape, dtype=bool)
+        self.gap = np.full(shape, np.inf)
+
+    def mark(self, rows: NDArray[np.intp], cols: NDArray[np.intp], gap: FloatArray) -> None:
+        self.cells[rows, cols] = True
+        self.gap[rows, cols] = gap
+
+
+class FrontierPlanner:
+    """Goals and safe paths on the maps for one run; `strategy` picks among the candidates."""
+
+    def __init__(self, maps: GatedMaps, strategy: Strategy, explorer: ExplorerConfig,
+                 margin: float, rng: np.random.Generator) -> None:
+        self.maps = maps
+        self.strategy = strategy
+        self.ex = explorer
+        self.margin = margin
+        self.rng = rng
+        self.spec = maps.spec
+        self.set_aside = SetAside(self.spec.shape)
+        self.replans = 0
+        self.unreachable = 0
+        self.frontiers: Frontiers | None = None
+        self.plate_estimate: Plate | None = None
+        self._safe: tuple[int, BoolArray] | None = None
+        self._reach: tuple[BoolArray, FloatArray, ReachMap] | None = None
+
+    # -- the safe region ------------------------------------------------------------------
+    def safe(self, sensor_xy: FloatArray) -> BoolArray:
+        """Cells the sensor may cross now (kept until the maps change)."""
+        if self._safe is None or self._safe[0] != self.maps.version:
+            in_plate = self.maps.mapper.in_plate
+            safe = safe_cells(in_plate, self.maps.clearance.mask(self.margin, within=in_plate))
+            self._rejoin(safe, sensor_xy)
+            self._safe = (self.maps.version, safe)
+        return self._safe[1]
+
+    def _rejoin(self, safe: BoolArray, sensor_xy: FloatArray, reach: int = 3) -> None:
+        """A sensor believed a few mm outside the safe cells (the estimate moved after the
+        plan) may go straight back to the nearest safe cell within `reach` cells: that line
+        of cells counts as safe (docs/decisions.md)."""
+        if not self.spec.contains(sensor_xy[None, :])[0]:
+            return
+        i, j = (int(k[0]) for k in self.spec.index(sensor_xy))
+        if safe[i, j]:
+            return
+        r0, c0 = max(i - reach, 0), max(j - reach, 0)
+        rows, cols = np.nonzero(safe[r0:i + reach + 1, c0:j + reach + 1])
+        if rows.size == 0:
+            return
+        k = int(np.argmin((rows + r0 - i) ** 2 + (cols + c0 - j) ** 2))
+        ti, tj = rows[k] + r0, cols[k] + c0
+        n = max(abs(ti - i), abs(tj - j)) + 1
+        line = np.rint(np.linspace((i, j), (ti, tj), n)).astype(int)
+        safe[line[:, 0], line[:, 1]] = True
+
+    def reach(self, sensor_xy: FloatArray) -> ReachMap:
+        """The sensor's safe component and nearest cells over the in-plate box (kept for the
+        current safe cells and sensor position)."""
+        safe = self.safe(sensor_xy)
+        cached = self._reach
+        if cached is None or cached[0] is not safe or not np.array_equal(cached[1], sensor_xy):
+            cached = (safe, sensor_xy.copy(),
+                      ReachMap(safe, self.spec, sensor_xy, self.maps.mapper.in_plate))
+            self._reach = cached
+        return cached[2]
+
+    def gap(self, sensor_xy: FloatArray, points: FloatArray) -> FloatArray:
+        """`reach_gap` of the points from the sensor: the kept `reach` map, or one built for
+        them when they lie outside its in-plate box."""
+        reach = self.reach(sensor_xy)
+        if reach.covers(points):
+            return reach.gap(points)
+        return reach_gap(self.safe(sensor_xy), self.spec, sensor_xy, points)
+
+    def path_clear(self, sensor_xy: FloatArray, waypoints: list[FloatArray]) -> bool:
+        return path_clear(self.safe(sensor_xy), self.spec, [sensor_xy, *waypoints])
+
+    # -- goals ----------------------------------------------------------------------------
+    def replan(self, sensor_xy: FloatArray, heading: float | None) -> Plan | str:
+        """Algorithm 2: frontiers → valid points → strategy → safe path; or a stop reason."""
+        ex, mapper = self.ex, self.maps.mapper
+        self.replans += 1
+        estimate = mapper.estimate()
+        self.plate_estimate = estimate.plate if estimate is not None else None
+        fr = extract_frontiers(mapper.in_plate, mapper.radius, self.spec, ex.rho,
+                               self.maps.unknown(ex.outside_threshold))
+        self.frontiers = fr
+        candidates = fr.valid & ~self.set_aside.cells[fr.rows, fr.cols]
+        safe = self.safe(sensor_xy)
+        if candidates.any():
+            idx = np.flatnonzero(candidates)
+            pts = fr.xy[idx]
+            ok = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts) >= ex.measure_step
+            candidates[idx[~ok]] = False  # approachable: a safe motion brings it Δ closer
+        self.unreachable = int(np.count_nonzero(fr.valid & ~candidates))
+        plan = self._choose(fr, candidates, safe, sensor_xy, heading)
+        if plan is None and self._readmit(fr, sensor_xy):
+            return self.replan(sensor_xy, heading)
+        return STOP_NO_VALID if plan is None else plan
+
+    def _choose(self, fr: Frontiers, candidates: BoolArray, safe: BoolArray,
+                sensor_xy: FloatArray, heading: float | None) -> Plan | None:
+        """The strategy's goal among the candidates and a safe path to it; a goal the path
+        planner cannot serve is set aside and the strategy asked again."""
+        echoes = self.maps.clearance.echoes()
+        while candidates.any():
+            idx = np.flatnonzero(candidates)
+            ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.plate_estimate,
+                                   heading, echoes)
+            choice = self.strategy.choose(ctx, self.rng)
+            k = idx[choice]
+            path = plan_path(safe, self.spec, sensor_xy, fr.xy[k],
+                             tail=self.margin + 3 * self.spec.cell)
+            if path is not None and path.length > 1e-3:
+                self.strategy.accept(ctx, choice)
+                return Plan(fr.xy[k], path)
+            self._mark(fr.rows[k:k + 1], fr.cols[k:k + 1], fr.xy[k:k + 1], sensor_xy)
+            candidates[k] = False
+            self.unreachable += 1
+        return None
+
+    def _mark(self, rows: NDArray[np.intp], cols: NDArray[np.intp], xy: FloatArray,
+              sensor_xy: FloatArray) -> None:
+        self.set_aside.mark(rows, cols, self.gap(sensor_xy, xy))
+
+    def mark_goal(self, goal: FloatArray, sensor_xy: FloatArray) -> None:
+        """Set the goal's cell aside (no motion brings the sensor closer to it)."""
+        i, j = self.spec.index(goal)
+        self._mark(i, j, goal[None, :], sensor_xy)
+
+    def _readmit(self, fr: Frontiers, sensor_xy: FloatArray) -> bool:
+        """A set-aside mark lapses when the safe component has come at least Δ closer to its
+        point since; True when any did. Each lapse needs the gap to shrink by Δ, so this
+        cannot cycle without new knowledge."""
+        cells = self.set_aside.cells
+        marked = np.flatnonzero(fr.valid & cells[fr.rows, fr.cols])
+        if marked.size == 0:
+            return False
+        rows, cols = fr.rows[marked], fr.cols[marked]
+        gap = self.gap(sensor_xy, fr.xy[marked])
+        lapsed = gap < self.set_aside.gap[rows, cols] - self.ex.measure_step
+        cells[rows[lapsed], cols[lapsed]] = False
+        return bool(lapsed.any())
+
+    def set_aside_near(self, sensor_xy: FloatArray) -> None:
+        """Standing at the safety margin, set aside the valid points within 2ρ that a
+        measurement from the margin has covered (radius grid below ρ_eff, the smallest first
+        echo the margin lets the sensor reach, or ρ if larger) and that no safe motion brings
+        3Δ closer (Δ while the safe region is smaller than a disk of radius ρ: there it is
+        small because little is known, not because of an edge)."""
+        ex, mapper = self.ex, self.maps.mapper
+        if self.maps.clearance.clearance(sensor_xy)[0] >= self.margin + 2 * ex.measure_step:
+            return
+        rho_eff = max(ex.rho, self.margin + ex.echo_tolerance + self.spec.cell / np.sqrt(2)
+                      + ex.measure_step)
+        fr = extract_frontiers(mapper.in_plate, mapper.radius, self.spec, ex.rho)
+        radius = mapper.radius[fr.rows, fr.cols]
+        near = (fr.valid & ~self.set_aside.cells[fr.rows, fr.cols] & (radius < rho_eff)
+                & (np.hypot(*(fr.xy - sensor_xy).T) <= 2 * ex.rho))
+        if not near.any():
+            return
+        idx = np.flatnonzero(near)
+        safe = self.safe(sensor_xy)
+        small = np.count_nonzero(safe) * self.spec.cell**2 < np.pi * ex.rho**2
+        ok = approachable(safe, self.spec, sensor_xy, fr.xy[idx],
+                          (1 if small else 3) * ex.measure_step, window=4 * ex.rho)
+        if not ok.all():
+            bad = idx[~ok]
+            self._mark(fr.rows[bad], fr.cols[bad], fr.xy[bad], sensor_xy)
+
+    def goal_is_valid(self, goal: FloatArray) -> bool:
+        """ValidPoints (R ≥ ρ, in-plate) for the current goal: repetitive re-checking."""
+        mapper = self.maps.mapper
+        return bool(point_is_valid(mapper.in_plate, mapper.radius, self.spec, self.ex.rho, goal))
+
+    def stops_short(self, goal: FloatArray, sensor_xy: FloatArray) -> bool:
+        """No safe motion brings the sensor Δ closer to the goal (a path that ends short)."""
+        distance = float(np.hypot(*(goal - sensor_xy)))
+        return distance - self.gap(sensor_xy, goal[None, :])[0] < self.ex.measure_step

@@ -1,0 +1,165 @@
+"""One exploration in simulation: the simulated world's parts wired into the engine.
+
+`build` makes the world and every part from the configuration: the sensor (pulse-echo
+simulator + sensing pipeline), the localizer (the simulated tracker, or a SLAM session on
+drifting wheel odometry for backend.kind ≠ ground-truth), the gated maps, the frontier
+planner with its strategy (``prior`` gets the world's plate as its prior map), the mover and
+the safeguard. `wrap` may replace the raw parts first (fault injection). `run_exploration`
+runs it and joins the engine's log with the world's truth into an `ExplorationResult`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from explorer.engine.explorer import Explorer, LoopState, RunLog
+from explorer.engine.localizers import SlamLocalizer, Tracker, TrackerLocalizer
+from explorer.engine.parts import Localizer
+from explorer.engine.result import ExplorationResult
+from explorer.engine.safeguard import Safeguard
+from explorer.planning.planner import FrontierPlanner, safety_margin
+from explorer.planning.strategies import Strategy, make_strategy
+from explorer.sim.world import (
+    SimulatedMover,
+    SimulatedOdometry,
+    SimulatedSensor,
+    SimulatedWorld,
+)
+from ugw_slam.core.config import Config
+from ugw_slam.estimation.session import SlamSession
+from ugw_slam.evaluation.trajectory import slam_errors
+from ugw_slam.mapping.gated import GatedMaps
+from ugw_slam.sensing.pipeline import SensingPipeline
+
+#: the backend's odometry heading std per step is this many times the simulated one for
+#: backends without a bias model (EKF, factor graph with backend.odometry_bias false)
+#: (docs/decisions.md, "simulated run")
+ODOMETRY_INFLATION = 10.0
+
+
+@dataclass
+class RawParts:
+    """The parts fault injection may wrap: the pipeline, the record at a true sensor
+    position, and the tracker."""
+
+    pipeline: object
+    record: Callable[[np.ndarray], np.ndarray]
+    tracker: Tracker
+
+
+@dataclass
+class SimulatedRun:
+    """The world and the wired engine of one simulated exploration."""
+
+    world: SimulatedWorld
+    explorer: Explorer
+    maps: GatedMaps
+    planner: FrontierPlanner
+    localizer: Localizer
+    session: SlamSession | None
+
+
+def slam_config(config: Config, world: SimulatedWorld) -> Config:
+    """The configuration the pose backend works with: the robot's own sensor offset and,
+    without a bias model, the inflated heading noise (ODOMETRY_INFLATION)."""
+    ox, oy = world.robot.sensor_offset
+    b = config.backend
+    biased = b.kind == "factor-graph" and b.odometry_bias
+    inflation = 1.0 if biased else ODOMETRY_INFLATION
+    return config.replace(**{
+        "robot.sensor_offset_x": float(ox), "robot.sensor_offset_y": float(oy),
+        "backend.odometry_rotation_noise_deg_per_m":
+            inflation * b.odometry_rotation_noise_deg_per_m})
+
+
+def build(config: Config, *, observer: Callable[[LoopState], None] | None = None,
+          strategy: Strategy | None = None,
+          wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None) -> SimulatedRun:
+    """World and engine of one run (module docstring)."""
+    world = SimulatedWorld(config)
+    sensor = SimulatedSensor(world, SensingPipeline.from_config(config))
+    raw = RawParts(sensor.pipeline, sensor.record, world.tracker())
+    if wrap is not None:
+        raw = wrap(raw, world)
+    sensor.pipeline, sensor.record = raw.pipeline, raw.record
+    maps = GatedMaps(config, world.spec)
+    safeguard = Safeguard.from_config(config.explorer, world.robot.sensor_xy)
+    session = None
+    if config.backend.kind == "ground-truth":
+        localizer: Localizer = TrackerLocalizer(raw.tracker, safeguard, world.robot.sensor_xy)
+        mover = SimulatedMover(world)
+    else:
+        odometry = SimulatedOdometry(world)
+        session = SlamSession(slam_config(config, world), world.robot.pose, maps)
+        localizer = SlamLocalizer(session, odometry, world.spec, config.backend.further_echoes)
+        mover = SimulatedMover(world, localizer, odometry)
+    if strategy is None:
+        prior = world.prior_map() if config.explorer.strategy == "prior" else None
+        strategy = make_strategy(config.explorer.strategy, config, prior=prior)
+    planner = FrontierPlanner(maps, strategy, config.explorer, safety_margin(config),
+                              world.plan_rng)
+
+    def observe(state: LoopState) -> None:
+        world.observe(state)
+        if observer is not None:
+            observer(state)
+
+    engine = Explorer(config.explorer, sensor=sensor, localizer=localizer, maps=maps,
+                      planner=planner, mover=mover, safeguard=safeguard, observer=observe)
+    return SimulatedRun(world, engine, maps, planner, localizer, session)
+
+
+def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
+    """The engine's log and the world's truth as one `ExplorationResult`."""
+    world, config = run.world, run.world.config
+    estimate = run.maps.mapper.estimate()
+    result = ExplorationResult(
+        strategy=run.planner.strategy.name, grid=run.maps.grid, backend=config.backend.kind,
+        seed=config.seed, plate_true=world.plate,
+        plate_estimate=estimate.plate if estimate is not None else None,
+        distance_m=log.distance_m, coverage=world.coverage,
+        error_coverage=world.error_coverage, sensor_xy=world.sensor_xy, echo_m=log.echo_m,
+        min_edge_distance_m=world.min_edge, stopped_because=log.stopped_because,
+        steps=len(log.distance_m), robot=config.robot.kind, replans=run.planner.replans,
+        echoes_rejected=run.maps.rejected, unreachable_frontiers=run.planner.unreachable)
+    if run.session is not None:
+        poses = run.session.poses()
+        true = np.array(world.true_poses).reshape(-1, 3)
+        result = replace(result, trajectory_estimate=poses.tolist(),
+                         trajectory_true=true.tolist(), rebuilds=run.session.rebuilds,
+                         reseeds=run.session.reseeds)
+        if len(poses) >= 2:
+            result.slam = slam_errors(poses, true, result.plate_estimate, world.plate)
+    return result
+
+
+def run_exploration(config: Config, *, progress: bool = False,
+                    observer: Callable[[LoopState], None] | None = None,
+                    strategy: Strategy | None = None,
+                    wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None
+                    ) -> ExplorationResult:
+    """One autonomous exploration of the simulated plate (Algorithm 2 inside sec. 3.1.5).
+
+    `observer` is called after every measurement with the `LoopState` (for figures);
+    `strategy` overrides explorer.strategy (to try a new one); `wrap` replaces raw parts.
+    """
+    from tqdm import tqdm
+
+    bar = None
+
+    def watch(state: LoopState) -> None:
+        bar.update(state.distance - bar.n)
+        bar.set_postfix_str(f"coverage {state.coverage:.1%}, {state.step} measurements",
+                            refresh=False)
+        if observer is not None:
+            observer(state)
+
+    run = build(config, observer=watch, strategy=strategy, wrap=wrap)   # refuses bad set-ups
+    bar = tqdm(total=config.explorer.max_distance, unit="m", disable=not progress,
+               leave=False, bar_format="{desc} {n:.2f}/{total:.0f} m [{elapsed}] {postfix}")
+    log = run.explorer.run()
+    bar.close()
+    return result_of(run, log)

@@ -1,0 +1,192 @@
+"""The simulated world: the true plate, the robot on it, and the parts that touch the truth.
+
+Everything true lives here and nowhere else: the plate (config.plate), the robot's true
+pose, the pulse-echo simulator at the true sensor position, the tracker's and the wheel
+odometry's view of the true pose, the off-plate check, and the metrics in the true frame
+(coverage of the true plate, closest approach to its edges, true trajectory). The deciding
+modules see the world only through these parts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from explorer.engine.explorer import LoopState
+from explorer.engine.parts import RunStopped
+from explorer.sim.robot import SimulatedTracker, WheelOdometry, make_robot
+from ugw_slam.core.config import Config
+from ugw_slam.core.errors import ConfigError
+from ugw_slam.core.geometry import Plate, plate_to_world, rotation
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.sensing.observation import EchoObservation
+from ugw_slam.simulation.simulator import PulseEchoSimulator
+
+FloatArray = NDArray[np.float64]
+
+STOP_OFF_PLATE = "sensor_off_plate"
+
+
+def true_plate(config: Config) -> Plate:
+    """The simulated plate in the world frame."""
+    p = config.plate
+    return Plate.rectangle(p.width, p.height, np.deg2rad(p.angle_deg), (p.x0, p.y0))
+
+
+def start_position(config: Config) -> FloatArray:
+    """explorer.start_x/start_y (plate frame) → world frame."""
+    p = config.plate
+    return plate_to_world([[config.explorer.start_x, config.explorer.start_y]],
+                          np.deg2rad(p.angle_deg), (p.x0, p.y0))[0]
+
+
+def exploration_grid(config: Config, plate: Plate, start: FloatArray) -> GridSpec:
+    """Grid around the start (GridSpec.around); ConfigError if the plate does not fit."""
+    half = config.explorer.grid_half_extent or config.mapping.grid_margin
+    spec = GridSpec.around(start, half, config.mapping.cell_size)
+    needed = float(np.abs(plate.corners - start).max()) + 2 * config.mapping.cell_size
+    if needed > half:
+        raise ConfigError(f"explorer.grid_half_extent: the plate reaches {needed:.2f} m from "
+                          f"the start but the grid half side is {half:.2f} m; set "
+                          f"explorer.grid_half_extent >= {np.ceil(needed * 10) / 10:.1f}")
+    return spec
+
+
+def start_heading(config: Config, plate: Plate, start: FloatArray) -> float:
+    """The heading [rad, world] the robot is set down with: explorer.start_heading_deg in
+    the plate frame when given, else facing the plate's centre."""
+    given = getattr(config.explorer, "start_heading_deg", None)
+    if given is not None:
+        return float(np.deg2rad(given + config.plate.angle_deg))
+    centre = plate.corners.mean(axis=0)
+    return float(np.arctan2(*(centre - start)[::-1]))
+
+
+class SimulatedWorld:
+    """One simulated run's truth; its random streams are spawned from config.seed."""
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self.plate = true_plate(config)
+        self.start = start_position(config)
+        ex = config.explorer
+        if not self.plate.contains(self.start[None, :], margin=0.0)[0]:
+            raise ConfigError(f"explorer.start_x/start_y: ({ex.start_x}, {ex.start_y}) m is "
+                              "not on the plate")
+        self.spec = exploration_grid(config, self.plate, self.start)
+        seeds = np.random.SeedSequence(config.seed).spawn(5)
+        self.sim_rng, self.robot_rng, self.pose_rng, self.plan_rng, self.odo_rng = (
+            np.random.default_rng(s) for s in seeds)
+        self.simulator = PulseEchoSimulator.from_config(config, self.plate)
+        self.robot = make_robot(config.robot, self.start,
+                                start_heading(config, self.plate, self.start))
+        x, y = self.spec.centers()
+        inside = self.plate.contains(np.column_stack([x.ravel(), y.ravel()]))
+        self.inside = inside.reshape(self.spec.shape)
+        self.cell_share = self.spec.cell**2 / self.plate.area
+        self.min_edge = float(self.plate.signed_distance(self.robot.sensor_xy[None, :])[0])
+        self.coverage: list[float] = []
+        self.error_coverage: list[float] = []
+        self.sensor_xy: list[list[float]] = []
+        self.true_poses: list[FloatArray] = []
+
+    def tracker(self) -> SimulatedTracker:
+        """The external tracker on this world's robot (robot.pose_noise on the position)."""
+        return SimulatedTracker(self.robot, self.config.robot.pose_noise, self.pose_rng)
+
+    def prior_map(self) -> Plate:
+        """A drawing of the plate, as a user would give the ``prior`` strategy."""
+        return self.plate
+
+    # -- what the world measures ----------------------------------------------------------
+    def observe(self, state: LoopState) -> None:
+        """After a measurement: coverage of the true plate (eq. 3.18) by the cells labelled
+        in-plate, error coverage outside it, and the true sensor position; the state gets
+        them for the observers that draw it."""
+        labelled = state.mapper.in_plate
+        n_in = int(np.count_nonzero(labelled & self.inside))
+        cov = n_in * self.cell_share
+        self.coverage.append(float(cov))
+        self.error_coverage.append((int(np.count_nonzero(labelled)) - n_in) * self.cell_share)
+        xy = self.robot.sensor_xy
+        self.sensor_xy.append([float(xy[0]), float(xy[1])])
+        state.plate_true, state.coverage, state.trajectory = self.plate, float(cov), self.sensor_xy
+
+    def drove(self, sensor_path: FloatArray) -> None:
+        """Keep the closest approach of the true sensor path to the plate's edges."""
+        self.min_edge = min(self.min_edge, float(self.plate.signed_distance(sensor_path).min()))
+
+    def true_distance(self) -> float:
+        """True distance from the sensor to the nearest edge now."""
+        return float(self.plate.signed_distance(self.robot.sensor_xy[None, :])[0])
+
+
+class SimulatedSensor:
+    """The transducers on the true plate: `record` at the true sensor position (the
+    simulator, or a wrapper of it), refused once the sensor has left the plate."""
+
+    def __init__(self, world: SimulatedWorld, pipeline: object,
+                 record: Callable[[FloatArray], FloatArray] | None = None) -> None:
+        self.world = world
+        self.pipeline = pipeline
+        self.record = record if record is not None else self.simulate
+
+    def simulate(self, true_xy: FloatArray) -> FloatArray:
+        return self.world.simulator.measure(true_xy, self.world.sim_rng)
+
+    def acquire(self) -> FloatArray:
+        xy = self.world.robot.sensor_xy
+        if not self.world.plate.contains(xy[None, :])[0]:
+            raise RunStopped(STOP_OFF_PLATE)
+        return self.record(xy)
+
+    def process(self, signal: ArrayLike) -> EchoObservation:
+        return self.pipeline.process(signal)  # type: ignore[attr-defined]
+
+
+class SimulatedOdometry:
+    """Drifting wheel odometry (`WheelOdometry`) of the true motion between measurements."""
+
+    def __init__(self, world: SimulatedWorld) -> None:
+        self.world = world
+        self.wheels = WheelOdometry(world.config.backend, world.odo_rng)
+        self.last_true = np.array(world.robot.pose, dtype=float)
+
+    def increment(self) -> FloatArray:
+        pose = np.array(self.world.robot.pose, dtype=float)
+        u = self.wheels.increment(self.last_true, pose, self.world.odo_rng)
+        self.last_true = pose
+        self.world.true_poses.append(pose)
+        return u
+
+
+class SimulatedMover:
+    """Drives the simulated robot. With a `belief` (SLAM mode) the robot executes the plan
+    relative to where it believes it is, so its true path is the plan moved by the
+    estimate's error: a target is mapped from the believed to the true frame by the pose
+    pair (true, believed) of the last measurement."""
+
+    def __init__(self, world: SimulatedWorld, belief: object | None = None,
+                 odometry: SimulatedOdometry | None = None) -> None:
+        self.world = world
+        self.belief = belief
+        self.odometry = odometry
+
+    def to_true(self, point: FloatArray) -> FloatArray:
+        if self.belief is None or self.odometry is None or not self.world.true_poses:
+            return point
+        est = np.asarray(self.belief.pose, dtype=float)  # type: ignore[attr-defined]
+        true = self.odometry.last_true
+        return rotation(float(est[2] - true[2])).T @ (point - est[:2]) + true[:2]
+
+    def drive_towards(self, target: FloatArray, max_travel: float) -> tuple[float, bool]:
+        goal = self.to_true(target)
+        robot = self.world.robot
+        m = robot.drive(goal, max_travel, self.world.robot_rng)
+        self.world.drove(m.sensor_path)
+        return m.travelled, bool(np.hypot(*(robot.sensor_xy - goal)) < 1e-3)
+
+    def stop(self) -> None:
+        return None

@@ -1,0 +1,136 @@
+"""The plate maps behind the echo gate: plate mapper + clearance bound, with a replayable log.
+
+Every first echo is offered to the echo gate of the clearance bound (`ClearanceGrid.offer`:
+the edge distance is 1-Lipschitz, e(s) ≤ d*_k + |s − s_k|) before the plate mapper
+(occupancy or in-plate grid, radius grid, beamforming rectangle) sees it; a dropped or
+disputed echo reaches the mapper as "no echo". The start measurements are held back and
+offered in `start_order`. The gate's decisions are logged in the order taken, so that
+`rebuild` can redo both maps at revised sensor positions (a pose backend's smoothed
+trajectory) with the decisions as they were taken; an echo the gate later retracted, or whose
+vote it took, leaves the mapper too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ugw_slam.core.config import Config
+from ugw_slam.mapping.clearance import ClearanceGrid, Verdict, start_order
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.sensing.observation import EchoObservation
+
+FloatArray = NDArray[np.float64]
+
+
+class GateDecision(NamedTuple):
+    """One logged decision: echo `index` (mapper order) folded into the bound as heard
+    (`echo`, `short`: disputed as too short), or (index, None, False): its vote taken."""
+
+    index: int
+    echo: float | None
+    short: bool
+
+
+class GatedMaps:
+    """Mapper and clearance bound fed through the echo gate (module docstring)."""
+
+    def __init__(self, config: Config, spec: GridSpec, grid: str | None = None) -> None:
+        self.config = config
+        self.spec = spec
+        self.grid = grid if grid is not None else config.explorer.grid
+        self.mapper = PlateMapper(config, spec, grid=self.grid)
+        self.clearance = ClearanceGrid(spec, tolerance=config.explorer.echo_tolerance)
+        self.log: list[GateDecision] = []
+        self.pose_index: list[int] = []          # backend pose of each mapper observation
+        self.gated: list[EchoObservation] = []   # each mapper observation as the gate passed it
+        self.rejected = 0                        # echoes dropped plus disks retracted
+        self.stale = False                       # the gate took back an echo the maps hold
+        self.version = 0                         # counts changes of the maps
+        self._held: list[tuple[FloatArray, EchoObservation, int]] | None = None
+
+    # -- feeding ------------------------------------------------------------------------
+    def hold(self) -> None:
+        """Hold the next measurements back until `release` (the start measurements)."""
+        self._held = []
+
+    def add(self, sensor_xy: ArrayLike, obs: EchoObservation,
+            pose_index: int = -1) -> Verdict | None:
+        """Offer one measurement taken at backend pose `pose_index` to the gate and map it as
+        judged; returns the verdict (None while held)."""
+        xy = np.asarray(sensor_xy, dtype=float)
+        if self._held is not None:
+            self._held.append((xy.copy(), obs, pose_index))
+            return None
+        verdict = self._offer(xy, obs, self.mapper.count)
+        self._map(xy, obs, verdict, pose_index)
+        return verdict
+
+    def release(self) -> list[Verdict]:
+        """Map the held measurements: the gate hears them in `start_order` (a too-short or
+        too-long first echo would otherwise be the only voter on the next ones), the mapper
+        gets them in the order taken. Returns their verdicts in that order."""
+        held, self._held = self._held or [], None
+        order = start_order([obs.first_echo for _, obs, _ in held])
+        first = self.mapper.count
+        verdicts = {k: self._offer(held[k][0], held[k][1], first + k) for k in order}
+        for k, (xy, obs, pose_k) in enumerate(held):
+            self._map(xy, obs, verdicts[k], pose_k)
+        return [verdicts[k] for k in range(len(held))]
+
+    def _offer(self, xy: FloatArray, obs: EchoObservation, index: int) -> Verdict:
+        """The echo gate on the first echo of the measurement that will be the mapper's
+        `index`-th; its decision and any vote it took are logged."""
+        echo = obs.first_echo
+        unvoted = len(self.clearance.unvoted_tags)
+        verdict = self.clearance.offer(xy, echo, self.config.explorer.echo_gate, tag=index)
+        if echo is not None and not verdict.dropped:
+            self.log.append(GateDecision(index, float(echo), verdict.mapped is None))
+        for k in self.clearance.unvoted_tags[unvoted:]:
+            self.log.append(GateDecision(k, None, False))
+            self.stale = True
+        return verdict
+
+    def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict,
+             pose_index: int) -> None:
+        """The mapper sees "no echo" for a first echo dropped or disputed."""
+        if verdict.mapped != obs.first_echo:
+            obs = dataclasses.replace(obs, first_echo=verdict.mapped)
+        self.mapper.update(xy, obs)
+        self.pose_index.append(pose_index)
+        self.gated.append(obs)
+        self.stale = self.stale or verdict.retracted > 0
+        self.rejected += verdict.dropped + verdict.retracted
+        self.version += 1
+
+    # -- rebuilding ---------------------------------------------------------------------
+    def rebuild(self, positions: ArrayLike) -> bool:
+        """Both maps anew from the stored measurements at `positions` (one per mapper
+        observation), replaying the logged gate decisions rather than the gate; the mapper
+        gets every echo the replay neither retracted nor took the vote of. False (maps
+        kept) when a position is off the grid: better the old maps than measurements lost."""
+        at = np.asarray(positions, dtype=float).reshape(-1, 2)
+        if len(at) == 0 or len(at) != len(self.gated) or not np.all(self.spec.contains(at)):
+            return False
+        self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
+        for k, echo, short in self.log:
+            if echo is None:
+                self.clearance.unvote(k)
+            else:
+                self.clearance.update(at[k], echo, short=short, tag=k)
+        out = {*self.clearance.retracted_tags, *self.clearance.unvoted_tags}
+        observations = [dataclasses.replace(obs, first_echo=None)
+                        if k in out and obs.first_echo is not None else obs
+                        for k, obs in enumerate(self.gated)]
+        self.mapper.rebuild(at, observations)
+        self.stale = False
+        self.version += 1
+        return True
+
+    def unknown(self, threshold: float) -> NDArray[np.bool_]:
+        """Cells neither labelled in-plate nor known to be outside."""
+        return ~self.mapper.in_plate & (self.mapper.probability <= threshold)
