@@ -80,6 +80,10 @@ def test_explore_cli_writes_slam_fields_and_tum(tmp_path):
     np.testing.assert_allclose(poses, data["trajectory"]["estimate"], atol=1e-6)
 
 
+#: these runs were traced with the robot set down facing the plate centre from (0.2, 0.2)
+TRACED = {"explorer.start_heading_deg": 24.775}
+
+
 @pytest.mark.parametrize("seed", [11, 16])
 def test_worst_runs_of_the_default_plate(seed):
     """Two runs of `slam_accuracy.py --runs 20 --seed 0` that missed the 2 cm targets with
@@ -88,7 +92,7 @@ def test_worst_runs_of_the_default_plate(seed):
     plate (ATE 2.34 cm, corners 3.32 cm); the echo std is 3 mm now. Seed 16: a rotation of
     trajectory and plate about the start of 0.7°, which one edge distance per pose observes
     only through the odometry (corners 2.3 cm); the second echo pins both coordinates."""
-    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": seed})
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": seed, **TRACED})
     fg = run_exploration(cfg).to_json()
     # measured: seed 11 ATE 0.46 cm, corners 0.81 cm; seed 16 ATE 0.78 cm, corners 1.48 cm
     assert fg["ate_rmse_m"] <= 0.01
@@ -170,7 +174,7 @@ def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
     m for 0.374 m), both mapped, then dropped every true echo after them, 2 of the 6 nearest
     mapped echoes against 4, until 10 rejections in a row stopped the run at 23 % coverage.
     After three such drops both lose their votes, and leave the maps."""
-    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 14,
+    cfg = Config().replace(**{"backend.kind": "factor-graph", "seed": 14, **TRACED,
                               "explorer.max_distance": 2.5})
 
     def with_outliers(raw, world):

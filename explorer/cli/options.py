@@ -61,6 +61,9 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--start", type=point_spec, metavar="X,Y",
                    help="sensor start in the plate frame, metres from the bottom-left corner "
                         "along its edges (default 0.2,0.2)")
+    g.add_argument("--heading", type=float, metavar="DEG",
+                   help="heading the robot is set down with, degrees from the plate's bottom "
+                        "edge (default 45: into the plate from the bottom-left corner)")
     g.add_argument("--grid", choices=registered("grid"),
                    help="occupancy grid (ch. 3) or in-plate points grid (ch. 4)")
     g.add_argument("--robot", choices=registered("robot"), help="simulated robot")
@@ -76,6 +79,8 @@ def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out.update(plate_overrides(args.plate))
     if args.start is not None:
         out.update({"explorer.start_x": args.start[0], "explorer.start_y": args.start[1]})
+    if args.heading is not None:
+        out["explorer.start_heading_deg"] = args.heading
     if args.grid is not None:
         out["explorer.grid"] = args.grid
     if args.robot is not None:

@@ -54,14 +54,10 @@ def exploration_grid(config: Config, plate: Plate, start: FloatArray) -> GridSpe
     return spec
 
 
-def start_heading(config: Config, plate: Plate, start: FloatArray) -> float:
-    """The heading [rad, world] the robot is set down with: explorer.start_heading_deg in
-    the plate frame when given, else facing the plate's centre."""
-    given = getattr(config.explorer, "start_heading_deg", None)
-    if given is not None:
-        return float(np.deg2rad(given + config.plate.angle_deg))
-    centre = plate.corners.mean(axis=0)
-    return float(np.arctan2(*(centre - start)[::-1]))
+def start_heading(config: Config) -> float:
+    """The heading [rad, world] the robot is set down with: explorer.start_heading_deg, an
+    input in the plate frame (a user places the robot; the plate is not looked at)."""
+    return float(np.deg2rad(config.explorer.start_heading_deg + config.plate.angle_deg))
 
 
 class SimulatedWorld:
@@ -81,7 +77,7 @@ class SimulatedWorld:
             np.random.default_rng(s) for s in seeds)
         self.simulator = PulseEchoSimulator.from_config(config, self.plate)
         self.robot = make_robot(config.robot, self.start,
-                                start_heading(config, self.plate, self.start))
+                                start_heading(config))
         x, y = self.spec.centers()
         inside = self.plate.contains(np.column_stack([x.ravel(), y.ravel()]))
         self.inside = inside.reshape(self.spec.shape)
