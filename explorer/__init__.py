@@ -1,0 +1,1 @@
+"""Autonomous exploration: planning, the engine, the simulated world, live runs, experiments."""

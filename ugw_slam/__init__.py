@@ -1,0 +1,1 @@
+"""UGW-SLAM: plate mapping and localisation with ultrasonic guided (Lamb) waves."""

@@ -1,0 +1,1 @@
+"""The `ugw` command line: one module per subcommand and the dispatcher."""

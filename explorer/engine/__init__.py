@@ -1,0 +1,1 @@
+"""The exploration engine, wired from injected parts (sensor, localizer, maps, planner, mover)."""

@@ -1,0 +1,1 @@
+"""Experiments: Monte-Carlo benchmarks, fault campaigns, c_X metrics, the oracle, plots."""

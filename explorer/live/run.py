@@ -240,7 +240,7 @@ class LiveRun:
         def body() -> str:
             stopped = engine.measure()
             for goal in pts:
-                reached = False
+                engine.state.goal, reached = goal, False
                 while not (stopped or reached):
                     moved, reached = self.mover.drive_towards(goal, step)
                     if moved > 0.0:

@@ -1,0 +1,1 @@
+"""The simulated world: the true plate, the robot on it, and the parts that touch the truth."""

@@ -1,0 +1,1 @@
+"""The core: configuration, validation, registries, errors, plate geometry and SE(2)."""

@@ -1,0 +1,1 @@
+"""Lamb-wave physics: material, dispersion, excitation and the propagation model."""

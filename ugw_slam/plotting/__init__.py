@@ -1,0 +1,1 @@
+"""Figures of the sensing and mapping layers (matplotlib, `ax` first)."""

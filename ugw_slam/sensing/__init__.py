@@ -1,0 +1,1 @@
+"""From a received record z(t) to echo distances: correlation, envelope, detectors."""

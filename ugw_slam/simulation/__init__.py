@@ -1,0 +1,1 @@
+"""The simulated world's signals: pulse-echo simulator, simulated datasets, drives."""
