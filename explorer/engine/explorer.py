@@ -49,7 +49,6 @@ class LoopState:
     mapper: PlateMapper
     step: int = 0
     distance: float = 0.0
-    sensor_xy: FloatArray | None = None
     plate_estimate: Plate | None = None
     goal: FloatArray | None = None
     waypoints: list[FloatArray] = field(default_factory=list)
@@ -115,7 +114,7 @@ class Explorer:
                                else float(obs.first_echo))
         self.log.sensor_xy.append([float(xy[0]), float(xy[1])])
         st = self.state
-        st.step, st.distance, st.sensor_xy = len(self.log.distance_m), self.travelled, xy
+        st.step, st.distance = len(self.log.distance_m), self.travelled
         st.trajectory = self.log.sensor_xy
         if self.observer is not None:
             self.observer(st)

@@ -8,11 +8,17 @@ closest approach, true trajectory). Lists hold one entry per measurement, world 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ugw_slam.core.config import Config
 from ugw_slam.core.geometry import Plate
+
+if TYPE_CHECKING:
+    from explorer.engine.explorer import RunLog
+    from explorer.planning.planner import FrontierPlanner
+    from ugw_slam.mapping.gated import GatedMaps
 
 
 @dataclass
@@ -81,3 +87,32 @@ class ExplorationResult:
 
 def _finite_or_none(value: float) -> float | None:
     return value if np.isfinite(value) else None
+
+
+class GroundTruth(Protocol):
+    """What a world that knows the plate records of a run (explorer.sim.world)."""
+
+    plate: Plate
+    coverage: list[float]
+    error_coverage: list[float]
+    sensor_xy: list[list[float]]
+    min_edge: float
+
+
+def exploration_result(config: Config, log: RunLog, maps: GatedMaps, planner: FrontierPlanner,
+                       truth: GroundTruth | None = None) -> ExplorationResult:
+    """The engine's log, maps and planner (and the truth, when a world knows it) as one
+    `ExplorationResult`; without truth (the lab) there is no true plate, coverage or
+    closest approach, and the sensor path is the believed one."""
+    estimate = maps.mapper.estimate()
+    return ExplorationResult(
+        strategy=planner.strategy.name, grid=maps.grid, backend=config.backend.kind,
+        seed=config.seed, plate_true=None if truth is None else truth.plate,
+        plate_estimate=estimate.plate if estimate is not None else None,
+        distance_m=log.distance_m, coverage=[] if truth is None else truth.coverage,
+        error_coverage=[] if truth is None else truth.error_coverage,
+        sensor_xy=log.sensor_xy if truth is None else truth.sensor_xy, echo_m=log.echo_m,
+        min_edge_distance_m=float("nan") if truth is None else truth.min_edge,
+        stopped_because=log.stopped_because, steps=len(log.distance_m),
+        robot=config.robot.kind, replans=planner.replans, echoes_rejected=maps.rejected,
+        unreachable_frontiers=planner.unreachable)

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from explorer.engine.explorer import Explorer, LoopState
 from explorer.engine.localizers import TrackerLocalizer
 from explorer.engine.parts import RunStopped
-from explorer.engine.result import ExplorationResult
+from explorer.engine.result import ExplorationResult, exploration_result
 from explorer.engine.safeguard import Safeguard
 from explorer.live.parts import (
     AdapterMover,
@@ -277,7 +277,7 @@ class LiveRun:
         if stopped == "acquisition_fault" and log.acquisition_faults:
             log.stop_detail = log.acquisition_faults[-1]
         log.stopped_because = stopped
-        result = self._result(stopped)
+        result = exploration_result(self.config, log, self.maps, self.planner, self.world)
         loop_estimate = result.plate_estimate
         result.plate_estimate = self.final_estimate()
         labelled = int(np.count_nonzero(self.maps.mapper.in_plate))
@@ -285,23 +285,6 @@ class LiveRun:
                           labelled * self.maps.spec.cell**2, list(log.acquisition_faults),
                           self.adapters.names, mode, log.stop_detail, self.area_trace,
                           loop_estimate)
-
-    def _result(self, stopped: str) -> ExplorationResult:
-        log, world = self.engine.log, self.world
-        estimate = self.maps.mapper.estimate()
-        return ExplorationResult(
-            strategy=self.planner.strategy.name, grid=self.maps.grid,
-            backend=self.config.backend.kind, seed=self.config.seed,
-            plate_true=None if world is None else world.plate,
-            plate_estimate=estimate.plate if estimate is not None else None,
-            distance_m=log.distance_m, coverage=[] if world is None else world.coverage,
-            error_coverage=[] if world is None else world.error_coverage,
-            sensor_xy=log.sensor_xy if world is None else world.sensor_xy,
-            echo_m=log.echo_m,
-            min_edge_distance_m=float("nan") if world is None else world.min_edge,
-            stopped_because=stopped, steps=len(log.distance_m), robot=self.config.robot.kind,
-            replans=self.planner.replans, echoes_rejected=self.maps.rejected,
-            unreachable_frontiers=self.planner.unreachable)
 
     def final_estimate(self) -> Plate | None:
         """M̂ of the recorded run: the mapper rebuilt from its own measurements on the grid

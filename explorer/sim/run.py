@@ -18,7 +18,7 @@ import numpy as np
 from explorer.engine.explorer import Explorer, LoopState, RunLog
 from explorer.engine.localizers import SlamLocalizer, Tracker, TrackerLocalizer
 from explorer.engine.parts import Localizer
-from explorer.engine.result import ExplorationResult
+from explorer.engine.result import ExplorationResult, exploration_result
 from explorer.engine.safeguard import Safeguard
 from explorer.planning.planner import FrontierPlanner, safety_margin
 from explorer.planning.strategies import Strategy, make_strategy
@@ -80,11 +80,10 @@ def build(config: Config, *, observer: Callable[[LoopState], None] | None = None
           wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None) -> SimulatedRun:
     """World and engine of one run (module docstring)."""
     world = SimulatedWorld(config)
-    sensor = SimulatedSensor(world, SensingPipeline.from_config(config))
-    raw = RawParts(sensor.pipeline, sensor.record, world.tracker())
+    raw = RawParts(SensingPipeline.from_config(config), world.record, world.tracker())
     if wrap is not None:
         raw = wrap(raw, world)
-    sensor.pipeline, sensor.record = raw.pipeline, raw.record
+    sensor = SimulatedSensor(world, raw.pipeline, raw.record)
     maps = GatedMaps(config, world.spec)
     safeguard = Safeguard.from_config(config.explorer, world.robot.sensor_xy)
     session = None
@@ -114,17 +113,8 @@ def build(config: Config, *, observer: Callable[[LoopState], None] | None = None
 
 def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
     """The engine's log and the world's truth as one `ExplorationResult`."""
-    world, config = run.world, run.world.config
-    estimate = run.maps.mapper.estimate()
-    result = ExplorationResult(
-        strategy=run.planner.strategy.name, grid=run.maps.grid, backend=config.backend.kind,
-        seed=config.seed, plate_true=world.plate,
-        plate_estimate=estimate.plate if estimate is not None else None,
-        distance_m=log.distance_m, coverage=world.coverage,
-        error_coverage=world.error_coverage, sensor_xy=world.sensor_xy, echo_m=log.echo_m,
-        min_edge_distance_m=world.min_edge, stopped_because=log.stopped_because,
-        steps=len(log.distance_m), robot=config.robot.kind, replans=run.planner.replans,
-        echoes_rejected=run.maps.rejected, unreachable_frontiers=run.planner.unreachable)
+    world = run.world
+    result = exploration_result(world.config, log, run.maps, run.planner, world)
     if run.session is not None:
         poses = run.session.poses()
         true = np.array(world.true_poses).reshape(-1, 3)

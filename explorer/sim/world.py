@@ -22,17 +22,12 @@ from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import Plate, plate_to_world, rotation
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.sensing.observation import EchoObservation
+from ugw_slam.simulation.dataset import true_plate
 from ugw_slam.simulation.simulator import PulseEchoSimulator
 
 FloatArray = NDArray[np.float64]
 
 STOP_OFF_PLATE = "sensor_off_plate"
-
-
-def true_plate(config: Config) -> Plate:
-    """The simulated plate in the world frame."""
-    p = config.plate
-    return Plate.rectangle(p.width, p.height, np.deg2rad(p.angle_deg), (p.x0, p.y0))
 
 
 def start_position(config: Config) -> FloatArray:
@@ -88,6 +83,10 @@ class SimulatedWorld:
         self.sensor_xy: list[list[float]] = []
         self.true_poses: list[FloatArray] = []
 
+    def record(self, true_xy: FloatArray) -> FloatArray:
+        """One received record z(t) of the pulse-echo simulator with the sensor at `true_xy`."""
+        return self.simulator.measure(true_xy, self.sim_rng)
+
     def tracker(self) -> SimulatedTracker:
         """The external tracker on this world's robot (robot.pose_noise on the position)."""
         return SimulatedTracker(self.robot, self.config.robot.pose_noise, self.pose_rng)
@@ -120,17 +119,15 @@ class SimulatedWorld:
 
 
 class SimulatedSensor:
-    """The transducers on the true plate: `record` at the true sensor position (the
-    simulator, or a wrapper of it), refused once the sensor has left the plate."""
+    """The transducers on the true plate: `record` at the true sensor position
+    (`SimulatedWorld.record`, or a wrapper of it), refused once the sensor has left the
+    plate."""
 
     def __init__(self, world: SimulatedWorld, pipeline: object,
-                 record: Callable[[FloatArray], FloatArray] | None = None) -> None:
+                 record: Callable[[FloatArray], FloatArray]) -> None:
         self.world = world
         self.pipeline = pipeline
-        self.record = record if record is not None else self.simulate
-
-    def simulate(self, true_xy: FloatArray) -> FloatArray:
-        return self.world.simulator.measure(true_xy, self.world.sim_rng)
+        self.record = record
 
     def acquire(self) -> FloatArray:
         xy = self.world.robot.sensor_xy

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 from ugw_slam.core.errors import ConfigError
-from ugw_slam.core.validation import validate
+from ugw_slam.core.validation import _short, validate
 
 T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
@@ -96,7 +96,7 @@ class Registry(Generic[T]):
     def get(self, name: str) -> Component[T]:
         """The component named `name`; ConfigError naming the selector key otherwise."""
         if name not in self._components:
-            raise ConfigError(f"{self.selector}: unknown {self.role} {_short(name)} "
+            raise ConfigError(f"{self.selector}: unknown {self.role} {_short(name, 40)} "
                               f"(known: {', '.join(self._components)})")
         return self._components[name]
 
@@ -132,14 +132,11 @@ class Registry(Generic[T]):
         return obj
 
 
-def _short(value: Any, limit: int = 40) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
 def _key(key: Any) -> str:
     """A table key for a message: as is when it is a short identifier, else its repr."""
-    return key if isinstance(key, str) and key.isidentifier() and len(key) <= 40 else _short(key)
+    if isinstance(key, str) and key.isidentifier() and len(key) <= 40:
+        return key
+    return _short(key, 40)
 
 
 def registered_names(role: str) -> tuple[str, ...] | None:
@@ -242,7 +239,7 @@ def component_tables(raw: Mapping[str, Any] | None, roles: Collection[str]) -> F
                               f"(known: {', '.join(roles)})")
         if not isinstance(named, Mapping):
             raise ConfigError(f"{role}: must be a table of [{role}.<name>] tables, "
-                              f"got {_short(named)}")
+                              f"got {_short(named, 40)}")
         reg = registry(role)
         for name, table in named.items():
             if name not in reg:
@@ -250,7 +247,7 @@ def component_tables(raw: Mapping[str, Any] | None, roles: Collection[str]) -> F
                                   f"(known: {', '.join(reg.names())})")
             if not isinstance(table, Mapping):
                 raise ConfigError(f"{role}.{name}: must be a [{role}.{name}] table, "
-                                  f"got {_short(table)}")
+                                  f"got {_short(table, 40)}")
             changed = _changed(reg.parameters(name, table, source=None))
             if changed:
                 out.setdefault(role, {})[name] = changed
