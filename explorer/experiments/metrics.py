@@ -98,28 +98,30 @@ def coverage_on_axis(distance: ArrayLike, coverage: ArrayLike, axis: ArrayLike) 
 
 def common_distance_axis(traces: Sequence[tuple[ArrayLike, ArrayLike]],
                          step: float = 0.02) -> FloatArray:
-    """0, step, … up to the longest run's travelled distance."""
+    """0, step, … to the first multiple of step at or past the longest run's end."""
     if not step > 0.0:
         raise MetricsError(f"distance axis step must be > 0, got {step!r}")
     longest = max((float(_trace(d, c)[0][-1]) for d, c in traces), default=0.0)
-    return np.arange(0.0, longest + 0.5 * step, step)
+    return step * np.arange(int(np.ceil(longest / step - 1e-9)) + 1)
 
 
 @dataclass(frozen=True)
 class CoverageBands:
-    """Mean and quantile bands of coverage over runs on a common distance axis."""
+    """Mean and quantile bands of coverage over `n_runs` runs on a common distance axis."""
 
     distance_m: FloatArray
     mean: FloatArray
     low: FloatArray
     high: FloatArray
     quantiles: tuple[float, float]
+    n_runs: int
 
     def to_json(self) -> dict:
         """Coverages rounded to 1e-5 (a tenth of a 1 cm cell of the default plate)."""
         return {"distance_m": np.round(self.distance_m, 6).tolist(),
                 "mean": np.round(self.mean, 5).tolist(), "low": np.round(self.low, 5).tolist(),
-                "high": np.round(self.high, 5).tolist(), "quantiles": list(self.quantiles)}
+                "high": np.round(self.high, 5).tolist(), "quantiles": list(self.quantiles),
+                "n_runs": self.n_runs}
 
 
 def coverage_bands(traces: Sequence[tuple[ArrayLike, ArrayLike]], axis: ArrayLike,
@@ -135,4 +137,4 @@ def coverage_bands(traces: Sequence[tuple[ArrayLike, ArrayLike]], axis: ArrayLik
     values = np.stack([coverage_on_axis(d, c, a) for d, c in traces])
     q = np.quantile(values, [lo, hi], axis=0)
     return CoverageBands(distance_m=a, mean=values.mean(axis=0), low=q[0], high=q[1],
-                         quantiles=(float(lo), float(hi)))
+                         quantiles=(float(lo), float(hi)), n_runs=len(traces))
