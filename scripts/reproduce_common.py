@@ -1,6 +1,6 @@
 """Shared by the reproduce_table_*.py scripts: run `ugw benchmark`, copy the results to docs.
 
-The full run output (results.json with every trace) stays in runs/<name>/; the table
+The full run output (runs.jsonl with every trace) stays in runs/<name>/; the table
 (table.md, table.csv), the summary (result.json), the configuration and the figure are
 copied to docs/results/<name>/, which is committed.
 """
@@ -17,9 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def reproduce(name: str, grid: str, figure: str, argv: list[str]) -> int:
-    """`ugw benchmark --grid GRID --out runs/NAME [argv...]`, then copy into docs/results/NAME."""
+    """`ugw benchmark --grid GRID --out runs/NAME --overwrite [argv...]`, then copy into
+    docs/results/NAME."""
     out = ROOT / "runs" / name
-    code = main(["benchmark", "--grid", grid, "--out", str(out), *argv])
+    code = main(["benchmark", "--grid", grid, "--out", str(out), "--overwrite", *argv])
     if code != 0:
         return code
     dest = ROOT / "docs" / "results" / name

@@ -62,8 +62,8 @@ COMMON = [
     (["--seed", "abc"], 2, "argument --seed: invalid int value: 'abc'"),
     (["--seed", "1" + "0" * 30], 1, "seed: must be <="),
     (["--out", "FILE/sub"], 1, "cannot create output directory (Not a directory)"),
-    (["--out", "FILE"], 1, "cannot create output directory (File exists)"),
-    (["--out", "BLOCKED"], 1, "config.toml: Is a directory"),
+    (["--out", "FILE"], 1, "--out is a file, not a directory"),
+    (["--out", "BLOCKED"], 1, "output folder is not empty (1 entries); choose another --out"),
 ]
 
 
@@ -92,7 +92,7 @@ SPECIFIC = [
     (["explore", "--start", "abc"], 2, "argument --start: 'abc': expected X,Y"),
     (["explore", "--start", "1,2,3"], 2, "expected X,Y"),
     (["explore", "--start", "nan,nan"], 1, "explorer.start_x: must be finite"),
-    (["explore", "--start", "5,5"], 1, "not on the plate"),
+    (["explore", "--start", "5,5"], 1, "the start (5, 5) m is off the plate"),
     (["explore", "--strategy", "bogus"], 2, "argument --strategy: invalid choice"),
     (["explore", "--grid", "hexagonal"], 2, "argument --grid: invalid choice"),
     (["benchmark", "--runs", "ten"], 2, "argument --runs: invalid int value"),
@@ -119,7 +119,8 @@ SPECIFIC = [
     (["process", "MISSING.h5", "--backend", "oracle"], 2, "argument --backend: invalid choice"),
     (["process"], 2, "the following arguments are required: DATASET.h5"),
     (["simulate-dataset", "--dataset", "DIR/sub/x.h5"], 1, "cannot create dataset file"),
-    (["simulate-dataset", "--dataset", "FILE"], 1, "cannot create dataset file"),
+    (["simulate-dataset", "--dataset", "FILE"], 1, "dataset file exists; choose another file "
+                                                    "or pass --overwrite"),
     (["simulate-dataset", "--step", "0"], 1, "step > 0"),
     (["simulate-dataset", "--margin", "5"], 1, "no room for rows 5 m from the edges"),
     (["simulate-dataset", "--path", "explore"], 1, "--explore-result"),

@@ -21,5 +21,6 @@ def test_a_negative_start_is_checked_against_the_plate(capsys: pytest.CaptureFix
                                                        tmp_path) -> None:  # noqa: ANN001
     assert main(["explore", "--start", "-0.1,0.2", "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["ugw explore: error: explorer.start_x/start_y: (-0.1, 0.2) m is not on "
-                   "the plate"]
+    assert err == ["ugw explore: error: explorer.start_x/start_y: the start (-0.1, 0.2) m is off "
+                   "the plate; it must be at least the safety margin 0.137 m from every edge "
+                   "of the 1.7 × 1 m plate"]

@@ -85,7 +85,7 @@ def test_writer_rejects_bad_appends(tmp_path: Path) -> None:
         with pytest.raises(DatasetError, match="pose must be None or 3"):
             w.append(Measurement(2.0, np.zeros(4), pose=np.zeros(2)))
         assert len(w) == 1
-    with pytest.raises(DatasetError, match="cannot create"):
+    with pytest.raises(DatasetError, match="dataset file exists; choose another file"):
         DatasetWriter(tmp_path / "w.h5", META, [1.0])
     with pytest.raises(DatasetError, match="sampling_rate"):
         DatasetWriter(tmp_path / "x.h5", DatasetMeta(0.0, 1e5, 2, 0.006, "steel", (0, 0)), [1.0])

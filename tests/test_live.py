@@ -169,13 +169,14 @@ def test_persistent_daq_fault_stops_safely(tmp_path: Path) -> None:
 
 
 def test_sigint_to_the_command_keeps_the_recording(tmp_path: Path) -> None:
-    path = tmp_path / "dataset.h5"
+    run_dir = tmp_path / "run"
+    path = run_dir / "dataset.h5"
     # a plate large enough that the run is still going when the signal comes, under load too
     config = tmp_path / "large.toml"
     config.write_text("[explorer]\ngrid_half_extent = 3.0\n")
     proc = subprocess.Popen([sys.executable, "-m", "explorer.cli.main", "live", "--no-figures",
                              "--plate", "2.6x1.6", "--config", str(config),
-                             "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                             "--out", str(run_dir)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     try:
         deadline = time.monotonic() + 120
@@ -196,7 +197,7 @@ def test_sigint_to_the_command_keeps_the_recording(tmp_path: Path) -> None:
             proc.wait()
     assert proc.returncode == 130, err[-2000:]
     ds = read_dataset(path)
-    data = json.loads((tmp_path / "result.json").read_text())
+    data = json.loads((run_dir / "result.json").read_text())
     assert data["stopped_because"] == "interrupted"
     assert len(ds) == data["measurements_recorded"] >= seen
     assert "stopped (interrupted)" in out

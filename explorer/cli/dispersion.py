@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.common import write_json
+from explorer.cli.common import write_result
 from ugw_slam.core.config import Config
 
 NAME = "dispersion"
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
                  "group_velocity_m_s": float(at_fc.group_velocity[m][0]),
                  "wavenumber_rad_m": float(at_fc.wavenumber[m][0])} for m in MODES}
     ghost = modes["A0"]["group_velocity_m_s"] / modes["S0"]["group_velocity_m_s"]
-    write_json(out / "result.json", {
+    write_result(out / "result.json", {
         "thickness_m": d, "center_frequency_hz": fc, "modes": modes,
         "plate_velocity_m_s": material.plate_velocity,
         "rayleigh_velocity_m_s": material.rayleigh_velocity,

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.common import plate_overrides, write_json
+from explorer.cli.common import plate_overrides, write_result
 from explorer.cli.options import registered
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import GeometryError
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
 
     first = obs.first_echo
     error = None if first is None else abs(first - truth)
-    write_json(out / "result.json", {
+    write_result(out / "result.json", {
         "position_plate": local, "sensor_xy": sensor, "plate": sim.plate.to_json(),
         "sampling_rate": config.signal.sampling_rate, "detector": config.sensing.detector,
         "true_nearest_edge_m": truth, "first_echo_m": first, "error_m": error,

@@ -1,16 +1,19 @@
 """`ugw explore`: one autonomous exploration in simulation (the project's main job).
 
-Writes result.json (DESIGN.md schema, world frame), config.toml (by run_command), Fig.-3.10
+Writes result.json (docs/result-format.md, world frame), config.toml (by run_command), Fig.-3.10
 snapshots (snapshot_stepNNNN.png), exploration.gif, and prints a short summary. With a SLAM
 backend (--backend factor-graph | ekf | dead-reckoning) it also writes the estimated and the
 true robot trajectories as TUM files (trajectory.tum, trajectory_true.tum; time stamp =
 measurement index × explorer.measure_step / robot.max_speed), e.g. for `evo_ape tum
-trajectory_true.tum trajectory.tum`.
+trajectory_true.tum trajectory.tum`. Ctrl-C stops the run: what was done is written as
+above, with stopped_because "interrupted", and the exit code is 130; a run that ends
+unsafe or faulted exits with 3 (explorer.cli.common).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -39,11 +42,11 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
-    from explorer.cli.common import write_json
+    from explorer.cli.common import EXIT_OK, exit_code, write_result
     from explorer.experiments.plots import FrameRecorder, save_snapshots, write_gif
     from explorer.sim.run import run_exploration
 
-    recorder = FrameRecorder(config.explorer.rho)
+    recorder = FrameRecorder.for_run(config)
     states = []
 
     def observe(state: Any) -> None:
@@ -52,13 +55,13 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
         recorder(state)
 
     t0 = time.perf_counter()
-    result = run_exploration(config, progress=True, observer=observe)
+    result = run_exploration(config, progress=True, observer=observe, interruptible=True)
     wall = time.perf_counter() - t0
     if states:
-        recorder.finish(states[0])
+        recorder.finish(states[0], result.stopped_because)
     data = result.to_json()
     data["wall_time_s"] = round(wall, 3)
-    write_json(out / "result.json", data)
+    write_result(out / "result.json", data)
     if result.trajectory_estimate is not None and result.trajectory_true is not None:
         from ugw_slam.evaluation.trajectory import write_tum
 
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
         write_tum(out / "trajectory_true.tum", times, result.trajectory_true)
     snapshots = save_snapshots(recorder.frames, out)
     if not args.no_gif:
-        write_gif(recorder.frames, out / "exploration.gif")
+        write_gif(recorder.frames, out / "exploration.gif", progress=True)
     p = config.plate
     print(f"ugw explore: {result.strategy} on a {p.width:g}×{p.height:g} m plate "
           f"({result.grid} grid, {result.robot}, {result.backend} poses), seed {result.seed}")
@@ -87,4 +90,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
               + f"; {result.rebuilds} map rebuilds; wrote trajectory.tum, trajectory_true.tum")
     print(f"  wrote {out / 'result.json'}, {len(snapshots)} snapshots"
           + ("" if args.no_gif else ", exploration.gif"))
-    return 0
+    code = exit_code(result.stopped_because)
+    if code != EXIT_OK:
+        print(f"ugw explore: {result.stopped_because} (exit code {code})", file=sys.stderr)
+    return code

@@ -6,8 +6,9 @@ measurements_recorded, in_plate_area_m2, acquisition_faults, stop_detail), confi
 dataset.h5 (or --dataset PATH) and Fig.-3.10 snapshots (snapshot_stepNNNN.png). A tqdm line
 shows coverage (or, in the lab, the estimated in-plate area), measurements and the current
 goal; `--plot` opens a live map window when a display exists. Ctrl-C or SIGTERM stops the
-robot, closes the dataset, writes result.json and exits with 130; a hardware fault does the
-same and exits with 1 (docs/hardware.md, "Live loop").
+robot, closes the dataset, writes result.json and exits with 130; a fault stop
+(`explorer.engine.result.FAULT_STOPS`) does the same and exits with 3 (docs/hardware.md,
+"Live loop").
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
                    help="lab TOML choosing real adapters ([lab] acquisition/pose/robot); "
                         "default: all simulated on the --plate world")
     g.add_argument("--dataset", type=Path, metavar="PATH.h5",
-                   help="dataset file to record (default OUT/dataset.h5; must not exist)")
+                   help="dataset file to record (default OUT/dataset.h5; refused if it "
+                        "exists, unless --overwrite)")
     g.add_argument("--plot", action="store_true",
                    help="live map window (only when a display exists)")
     g.add_argument("--no-figures", action="store_true", help="skip the PNG snapshots")
@@ -133,13 +135,13 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
     """Shared body of `ugw live` (goals None: explore) and `ugw record` (goals(simulated) →
     sensor goals in the loop's frame)."""
     import explorer.experiments.plots as plots
-    from explorer.cli.common import write_json
-    from explorer.live import FAULT_STOPS, STOP_INTERRUPTED, LiveRun, lab_adapters
+    from explorer.cli.common import EXIT_OK, exit_code, write_result
+    from explorer.live import LiveRun, lab_adapters
     from ugw_slam.io.adapters.lab import LabSettings
 
     lab = LabSettings.from_toml(args.lab) if args.lab is not None else None
     dataset = args.dataset if args.dataset is not None else out / "dataset.h5"
-    recorder = plots.FrameRecorder(config.explorer.rho)
+    recorder = plots.FrameRecorder.for_run(config)
     window = LiveWindow.open(recorder) if args.plot else None
 
     def observe(state: Any) -> None:
@@ -151,12 +153,13 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
     with _SigtermAsInterrupt():
         adapters = lab_adapters(config, lab) if lab is not None else None
         try:
-            run = LiveRun(config, dataset, adapters=adapters, observer=observe)
+            path = None if goals is None else goals(adapters is None)  # refused before motion
+            run = LiveRun(config, dataset, adapters=adapters, observer=observe,
+                          overwrite=args.overwrite)
         except BaseException:
             if adapters is not None:
                 adapters.close()
             raise
-        path = None if goals is None else goals(adapters is None)
         t0 = time.perf_counter()
         result = run.run(progress=True) if path is None else run.record(path, progress=True)
         wall = time.perf_counter() - t0
@@ -164,10 +167,10 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
         window.close()
     data = result.to_json()
     data["wall_time_s"] = round(wall, 3)
-    write_json(out / "result.json", data)
+    write_result(out / "result.json", data)
     snapshots = []
     if not args.no_figures:
-        recorder.finish(run.state)
+        recorder.finish(run.state, result.stopped_because)
         snapshots = plots.save_snapshots(recorder.frames, out)
     e = result.exploration
     where = "" if not e.sensor_xy else " at sensor ({:.3f}, {:.3f}) m".format(*e.sensor_xy[-1])
@@ -178,14 +181,12 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
           f"{len(snapshots)} snapshots")
     print(f"ugw {command}: stopped ({result.stopped_because}) after {result.measurements} "
           f"measurements and {data['distance_m']:.2f} m{where}; dataset {result.dataset}")
-    if result.stopped_because == STOP_INTERRUPTED:
-        return 130
-    if result.stopped_because in FAULT_STOPS:
+    code = exit_code(result.stopped_because)
+    if code != EXIT_OK:
         detail = f": {result.stop_detail}" if result.stop_detail else ""
-        print(f"ugw {command}: error: stopped by a fault ({result.stopped_because}{detail})",
+        print(f"ugw {command}: {result.stopped_because}{detail} (exit code {code})",
               file=sys.stderr)
-        return 1
-    return 0
+    return code
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:

@@ -49,6 +49,17 @@ SUBCOMMANDS: list[tuple[str, str, str]] = [
 ]
 
 
+def version_line() -> str:
+    """'ugw 0.1.0 (commit 1a2b3c4d5e6f, with local changes)' from the result provenance."""
+    from ugw_slam.io.results import provenance
+
+    p = provenance()
+    commit = ("not a git checkout" if p["git_commit"] is None
+              else f"commit {p['git_commit'][:12]}" + (", with local changes" if p["git_dirty"]
+                                                       else ""))
+    return f"ugw {p['ugw_version'] or 'unknown version'} ({commit})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ugw",
@@ -57,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "figures into --out.",
     )
     one_line_usage_errors(parser)
+    parser.add_argument("--version", action="version", version=version_line(),
+                        help="print the version and the git commit, then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name, help_text in SUBCOMMANDS:
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from explorer.cli.common import write_json
+from explorer.cli.common import write_result
 from explorer.cli.options import registered
 from ugw_slam.core.config import Config
 
@@ -40,6 +40,7 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 def _figures(result: Any, out: Path) -> list[str]:
     from matplotlib.figure import Figure
 
+    from explorer.planning.planner import blind_range
     from ugw_slam.plotting.mapping import plot_beamforming_map, plot_grid
 
     mapper = result.mapper
@@ -50,7 +51,7 @@ def _figures(result: Any, out: Path) -> list[str]:
     fig.savefig(out / "grid.png", dpi=110)
     fig = Figure(figsize=(8, 5), layout="constrained")
     plot_beamforming_map(fig.subplots(), mapper.beamforming, values=mapper.filtered_map(),
-                         estimate=result.estimate)
+                         estimate=result.estimate, blind_range=blind_range(result.config))
     fig.savefig(out / "beamforming.png", dpi=110)
     return ["grid.png", "beamforming.png"]
 
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     if not args.no_figures:
         files += _figures(result, out)
     data = {"dataset": str(args.dataset), **result.to_json(), "files": files}
-    write_json(out / "result.json", data)
+    write_result(out / "result.json", data)
     est = result.plate_estimate
     plate = "no plate estimate" if est is None else (
         "plate corners " + " ".join(f"({x:.3f}, {y:.3f})" for x, y in est.corners) + " m")

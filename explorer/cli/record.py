@@ -77,7 +77,7 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
 
     def goals(simulated: bool) -> np.ndarray:
         if given is not None:
-            return plate_goals(config, given, simulated=simulated)
+            return plate_goals(config, given, simulated=simulated, what=f"{args.goals}: goal")
         return lawnmower_goals(config, margin=args.margin, spacing=args.spacing,
                                simulated=simulated)
 

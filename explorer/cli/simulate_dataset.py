@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from explorer.cli.common import plate_overrides, write_json
+from explorer.cli.common import plate_overrides, write_result
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import UgwError
 
@@ -29,7 +29,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="explore: result.json of the `ugw explore` run to record")
     parser.add_argument("--dataset", type=Path, default=None, metavar="FILE.h5",
                         help="dataset file to write (default: OUT/dataset.h5)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
     parser.add_argument("--plate", default=None, metavar="WxH[:angle_deg[:x0,y0]]",
                         help="plate size [m] and pose in the tracker frame (default: [plate])")
     parser.add_argument("--fs", type=float, default=None, metavar="HZ",
@@ -79,15 +78,12 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
 
     target = args.dataset if args.dataset is not None else out / "dataset.h5"
     if args.dataset is None and out.suffix in (".h5", ".hdf5"):
-        (out / "config.toml").unlink(missing_ok=True)  # undo the directory run_command made
-        if not any(out.iterdir()):
-            out.rmdir()
         raise UgwError(f"--out {out}: --out is the result directory; give the dataset file "
                        f"with --dataset {out}")
     sim = simulate_dataset(config, target, path=args.path, margin=args.margin,
                            spacing=args.spacing, step=args.step,
                            explore_result=args.explore_result, overwrite=args.overwrite)
-    write_json(out / "result.json", {
+    write_result(out / "result.json", {
         "dataset": str(target), "path": args.path, "n_measurements": len(sim.true_poses),
         "plate_true": sim.plate.to_json(), "sensor_offset": list(sim.sensor_offset),
         "true_poses": sim.true_poses, "sensor_xy": sim.sensor_xy,

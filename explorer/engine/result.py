@@ -1,4 +1,4 @@
-"""The record of one exploration run, as result.json holds it (DESIGN.md schema).
+"""The record of one exploration run, as result.json holds it (docs/result-format.md).
 
 The engine fills the beliefs (plate estimate, distances, echoes, counts); the simulated world
 (or the live loop's recorder) fills the truth (true plate, coverage, true sensor positions,
@@ -19,6 +19,16 @@ if TYPE_CHECKING:
     from explorer.engine.explorer import RunLog
     from explorer.planning.planner import FrontierPlanner
     from ugw_slam.mapping.gated import GatedMaps
+
+
+#: a run stopped by Ctrl-C or SIGTERM (exit code 130)
+STOP_INTERRUPTED = "interrupted"
+#: stops after which the robot is not known to be safe, or a part failed (exit code 3):
+#: off the plate, the estimate contradicts itself or left the grid, the acquisition, the
+#: tracker, the signal or the robot failed (or the robot stopped of itself)
+FAULT_STOPS: frozenset[str] = frozenset({
+    "sensor_off_plate", "inconsistent_estimate", "estimate_off_grid", "acquisition_fault",
+    "tracker_lost", "signal_lost", "robot_fault", "robot_stopped", "robot_timeout"})
 
 
 @dataclass
@@ -52,7 +62,7 @@ class ExplorationResult:
     reseeds: int = 0
 
     def to_json(self) -> dict[str, Any]:
-        """The result.json schema of DESIGN.md (plus robot and replans); SLAM runs add
+        """The result.json fields of docs/result-format.md ("ugw explore"); SLAM runs add
         ate_rmse_m and max_corner_error_m (world frame, the targets), their SE(2)-aligned
         values, and the estimated and true trajectories."""
         out = {

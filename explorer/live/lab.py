@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from explorer.live.parts import LiveAdapters
+from explorer.planning.envelope import SafetyEnvelope
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import plate_to_world
@@ -28,13 +29,18 @@ def lawnmower_goals(config: Config, *, margin: float, spacing: float,
     p = config.plate
     local = lawnmower_sensor_path(p.width, p.height, margin=margin, spacing=spacing,
                                   step=config.explorer.measure_step)[:, :2]
+    SafetyEnvelope.from_config(config).check_goals(local, f"--margin {margin:g}: lawn-mower "
+                                                          "point")
     if not simulated:
         return local
     return plate_to_world(local, np.deg2rad(p.angle_deg), (p.x0, p.y0))
 
 
-def plate_goals(config: Config, goals: FloatArray, *, simulated: bool) -> FloatArray:
-    """Goals given in the plate frame → the loop's frame (world for the simulated plate)."""
+def plate_goals(config: Config, goals: FloatArray, *, simulated: bool,
+                what: str = "goal") -> FloatArray:
+    """Goals given in the plate frame → the loop's frame (world for the simulated plate);
+    ConfigError before any motion for a goal outside the safe area of the stated plate."""
+    SafetyEnvelope.from_config(config).check_goals(goals, what)
     if not simulated:
         return goals
     p = config.plate

@@ -26,7 +26,12 @@ from numpy.typing import NDArray
 from explorer.engine.explorer import Explorer, LoopState
 from explorer.engine.localizers import TrackerLocalizer
 from explorer.engine.parts import RunStopped
-from explorer.engine.result import ExplorationResult, exploration_result
+from explorer.engine.progress import CoverageBar
+from explorer.engine.result import (
+    STOP_INTERRUPTED,
+    ExplorationResult,
+    exploration_result,
+)
 from explorer.engine.safeguard import Safeguard
 from explorer.live.parts import (
     AdapterMover,
@@ -48,10 +53,7 @@ from ugw_slam.sensing.pipeline import SensingPipeline
 
 FloatArray = NDArray[np.float64]
 
-STOP_INTERRUPTED = "interrupted"
 STOP_PATH_DONE = "path_done"
-FAULT_STOPS = ("acquisition_fault", "signal_lost", "tracker_lost", "inconsistent_estimate",
-               "robot_fault", "robot_timeout")
 
 
 @dataclass
@@ -75,8 +77,8 @@ class LiveResult:
         return self.exploration.stopped_because
 
     def to_json(self) -> dict[str, Any]:
-        """`ExplorationResult.to_json` (DESIGN.md) plus the recording; without ground truth
-        (lab) plate_true, coverage and min_edge_distance_m are null."""
+        """`ExplorationResult.to_json` (docs/result-format.md) plus the recording; without
+        ground truth (lab) plate_true, coverage and min_edge_distance_m are null."""
         out = self.exploration.to_json()
         if not self.plate_known:
             out["plate_true"] = {"corners": None}
@@ -215,12 +217,11 @@ class LiveRun:
         labelled = int(np.count_nonzero(self.maps.mapper.in_plate))
         self.area_trace.append(labelled * self.maps.spec.cell**2)
         if self._bar is not None:
-            area = (f"coverage {state.coverage:.1%}" if self.plate_known
-                    else f"in-plate {self.area_trace[-1]:.2f} m²")
+            p = self.config.plate
+            share = (state.coverage or 0.0 if self.plate_known
+                     else self.area_trace[-1] / (p.width * p.height))
             goal = "-" if state.goal is None else f"({state.goal[0]:.2f}, {state.goal[1]:.2f})"
-            self._bar.update(self.engine.travelled - self._bar.n)
-            self._bar.set_postfix_str(f"{area}, {state.step} measurements, goal {goal}",
-                                      refresh=False)
+            self._bar.update(share, self.engine.travelled, state.step, f"goal {goal}")
         if self.observer is not None:
             self.observer(state)
 
@@ -253,11 +254,8 @@ class LiveRun:
         return self._guarded(body, progress, "record")
 
     def _guarded(self, body: Callable[[], str], progress: bool, mode: str) -> LiveResult:
-        from tqdm import tqdm
-
-        self._bar = tqdm(total=self.config.explorer.max_distance, unit="m", disable=not progress,
-                         leave=False, bar_format="{desc} {n:.2f}/{total:.0f} m [{elapsed}] "
-                                                 "{postfix}")
+        label = "coverage" if self.plate_known else "in-plate area of the stated plate"
+        self._bar = CoverageBar(label, self.config.explorer.max_distance, enabled=progress)
         log = self.engine.log
         try:
             stopped = body()

@@ -18,7 +18,8 @@ import numpy as np
 from explorer.engine.explorer import Explorer, LoopState, RunLog
 from explorer.engine.localizers import SlamLocalizer, Tracker, TrackerLocalizer
 from explorer.engine.parts import Localizer
-from explorer.engine.result import ExplorationResult, exploration_result
+from explorer.engine.progress import CoverageBar
+from explorer.engine.result import STOP_INTERRUPTED, ExplorationResult, exploration_result
 from explorer.engine.safeguard import Safeguard
 from explorer.planning.planner import FrontierPlanner, safety_margin
 from explorer.planning.strategies import Strategy, make_strategy
@@ -118,6 +119,9 @@ def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
     if run.session is not None:
         poses = run.session.poses()
         true = np.array(world.true_poses).reshape(-1, 3)
+        if log.stopped_because == STOP_INTERRUPTED:   # a pose may lack its estimate
+            n = min(len(poses), len(true))
+            poses, true = poses[:n], true[:n]
         result = replace(result, trajectory_estimate=poses.tolist(),
                          trajectory_true=true.tolist(), rebuilds=run.session.rebuilds,
                          reseeds=run.session.reseeds)
@@ -129,27 +133,30 @@ def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
 def run_exploration(config: Config, *, progress: bool = False,
                     observer: Callable[[LoopState], None] | None = None,
                     strategy: Strategy | None = None,
-                    wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None
-                    ) -> ExplorationResult:
+                    wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None,
+                    interruptible: bool = False) -> ExplorationResult:
     """One autonomous exploration of the simulated plate (Algorithm 2 inside sec. 3.1.5).
 
     `observer` is called after every measurement with the `LoopState` (for figures);
     `strategy` overrides explorer.strategy (to try a new one); `wrap` replaces raw parts.
+    `interruptible`: Ctrl-C ends the run with stopped_because "interrupted" and returns what
+    was done (the robot is stopped first); otherwise KeyboardInterrupt propagates.
     """
-    from tqdm import tqdm
-
-    bar = None
-
     def watch(state: LoopState) -> None:
-        bar.update(state.distance - bar.n)
-        bar.set_postfix_str(f"coverage {state.coverage:.1%}, {state.step} measurements",
-                            refresh=False)
+        bar.update(state.coverage or 0.0, state.distance, state.step)
         if observer is not None:
             observer(state)
 
     run = build(config, observer=watch, strategy=strategy, wrap=wrap)   # refuses bad set-ups
-    bar = tqdm(total=config.explorer.max_distance, unit="m", disable=not progress,
-               leave=False, bar_format="{desc} {n:.2f}/{total:.0f} m [{elapsed}] {postfix}")
-    log = run.explorer.run()
-    bar.close()
+    bar = CoverageBar("coverage", config.explorer.max_distance, enabled=progress)
+    try:
+        log = run.explorer.run()
+    except KeyboardInterrupt:
+        if not interruptible:
+            raise
+        log = run.explorer.log
+        log.stopped_because = STOP_INTERRUPTED
+        run.localizer.finish()
+    finally:
+        bar.close()
     return result_of(run, log)

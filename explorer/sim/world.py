@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from explorer.engine.explorer import LoopState
 from explorer.engine.parts import RunStopped
+from explorer.planning.envelope import SafetyEnvelope
 from explorer.sim.robot import SimulatedTracker, WheelOdometry, make_robot
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
@@ -62,17 +63,15 @@ class SimulatedWorld:
         self.config = config
         self.plate = true_plate(config)
         self.start = start_position(config)
-        ex = config.explorer
-        if not self.plate.contains(self.start[None, :], margin=0.0)[0]:
-            raise ConfigError(f"explorer.start_x/start_y: ({ex.start_x}, {ex.start_y}) m is "
-                              "not on the plate")
+        self.robot = make_robot(config.robot, self.start, start_heading(config))
+        envelope = SafetyEnvelope.from_config(config, self.robot.sensor_offset)
+        envelope.check_plate()
+        envelope.check_start(config.explorer.start_x, config.explorer.start_y)
         self.spec = exploration_grid(config, self.plate, self.start)
         seeds = np.random.SeedSequence(config.seed).spawn(5)
         self.sim_rng, self.robot_rng, self.pose_rng, self.plan_rng, self.odo_rng = (
             np.random.default_rng(s) for s in seeds)
         self.simulator = PulseEchoSimulator.from_config(config, self.plate)
-        self.robot = make_robot(config.robot, self.start,
-                                start_heading(config))
         x, y = self.spec.centers()
         inside = self.plate.contains(np.column_stack([x.ravel(), y.ravel()]))
         self.inside = inside.reshape(self.spec.shape)

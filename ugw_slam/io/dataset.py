@@ -1,6 +1,6 @@
 """Dataset format v1 (HDF5): a crash-safe recorder and a validating reader.
 
-Layout (DESIGN.md, "Dataset format v1"):
+Layout (docs/dataset-format.md):
 
     /                      attrs format="ugw-dataset", version=1, sampling_rate, center_frequency,
                            cycles, plate_thickness, material, sensor_offset, description,
@@ -138,7 +138,7 @@ def _pose_row(value: ArrayLike | None, name: str, where: str) -> NDArray[np.floa
 
 
 def _check_corners(corners: NDArray[np.float64], where: str) -> None:
-    """Ground-truth corners must form a convex counter-clockwise plate (DESIGN.md)."""
+    """Ground-truth corners must form a convex counter-clockwise plate (docs/dataset-format.md)."""
     try:
         Plate(corners)
     except GeometryError as exc:
@@ -185,11 +185,18 @@ class DatasetWriter:
                                       or not isinstance(n_samples, int | np.integer)
                                       or n_samples < 1):
             raise DatasetError(f"{where}: n_samples must be a positive integer, got {n_samples!r}")
+        if self.path.exists() and not overwrite:
+            raise DatasetError(f"{where}: dataset file exists; choose another file or pass "
+                               "--overwrite (overwrite=True) to replace it")
+        if not self.path.parent.is_dir():
+            raise DatasetError(f"{where}: cannot create dataset file (no directory "
+                               f"{self.path.parent})")
         try:  # the HDF5 1.10 format: needed for SWMR, readable by any HDF5 >= 1.10
             self._file = h5py.File(self.path, "w" if overwrite else "w-",
                                    libver=("v110", "v110"))
-        except (OSError, FileExistsError) as exc_:
-            raise DatasetError(f"{where}: cannot create dataset file ({exc_})") from None
+        except OSError as exc_:
+            reason = exc_.strerror or str(exc_).split("(", 1)[0].strip()
+            raise DatasetError(f"{where}: cannot create dataset file ({reason})") from None
         f = self._file
         created = meta.created or _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         f.attrs["format"] = FORMAT_NAME
