@@ -56,7 +56,7 @@ def _explore_digest(result: dict[str, Any]) -> dict[str, Any]:
 
 def _digest(name: str, out: Path) -> Any:
     if name == "benchmark":
-        runs = json.loads((out / "results.json").read_text())["runs"]
+        runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
         return _rounded([{k: v for k, v in run.items() if k != "wall_time_s"} for run in runs])
     result = json.loads((out / "result.json").read_text())
     if name.startswith("process"):

@@ -3,7 +3,7 @@
     python scripts/reproduce_table_3_2.py [--runs N] [--workers N] [--scheduler ADDRESS]
 
 Extra arguments go to `ugw benchmark`. Output: docs/results/table_3_2/{table.md, table.csv,
-result.json, config.toml, fig_3_11.png}; every run's trace in runs/table_3_2/results.json.
+result.json, config.toml, fig_3_11.png}; every run's trace in runs/table_3_2/runs.jsonl.
 """
 
 import sys

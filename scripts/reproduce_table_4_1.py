@@ -3,7 +3,7 @@
     python scripts/reproduce_table_4_1.py [--runs N] [--workers N] [--scheduler ADDRESS]
 
 Extra arguments go to `ugw benchmark`. Output: docs/results/table_4_1/{table.md, table.csv,
-result.json, config.toml, fig_4_2.png}; every run's trace in runs/table_4_1/results.json.
+result.json, config.toml, fig_4_2.png}; every run's trace in runs/table_4_1/runs.jsonl.
 """
 
 import sys

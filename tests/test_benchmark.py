@@ -15,6 +15,7 @@ import pytest
 
 import explorer.experiments.benchmark as bm
 from explorer.cli.main import main
+from explorer.experiments.tables import table_markdown, table_rows, write_outputs
 from ugw_slam.core.config import Config
 
 RATES = {"proposed": 0.5, "closest": 0.25, "random": 0.2, "prior": 1.0}  # coverage per metre
@@ -96,23 +97,26 @@ def test_process_pool_and_dask_cluster_give_identical_results():
 def test_outputs_hold_the_table_the_thesis_and_the_traces(tmp_path):
     res = bm.run_benchmark(Config(), list(RATES), 3, run_fn=fake_run, workers=1,
                            progress=False, oracle=False)
-    bm.write_outputs(res, tmp_path)
+    write_outputs(res, tmp_path)
     md = (tmp_path / "table.md").read_text()
-    assert "thesis Table 3.2" in md
+    assert "thesis Table 3.2" in md and "| 2.00 ± 0.60 |" in md
     rows = list(csv.DictReader((tmp_path / "table.csv").open()))
     by = {r["method"]: r for r in rows}
     assert set(by) == set(RATES)
-    assert by["proposed"]["thesis c70 [m]"] == "2.00 ± 0.60"
-    assert by["random"]["thesis c80 [m]"] == "7.15 ± 2.20"
-    assert by["prior"]["thesis c83 [m]"] == "—"
-    assert by["proposed"]["c83 reached"] == "3/3"
-    data = json.loads((tmp_path / "results.json").read_text())
-    assert len(data["runs"]) == 12
-    assert len(data["runs"][0]["trace"]["coverage"]) == 301
-    assert data["table"]["prior"]["c"]["c70"]["n_reached"] == 3
-    assert (tmp_path / "coverage.png").stat().st_size > 10_000
+    assert float(by["proposed"]["thesis_c70_mean_m"]) == 2.0
+    assert float(by["proposed"]["thesis_c70_std_m"]) == 0.6
+    assert float(by["random"]["thesis_c80_mean_m"]) == 7.15
+    assert by["prior"]["thesis_c83_mean_m"] == ""
+    assert by["proposed"]["c83_reached"] == "3" and by["proposed"]["c83_runs"] == "3"
+    runs = [json.loads(line) for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert len(runs) == 12
+    assert len(runs[0]["trace"]["coverage"]) == 301
     summary = json.loads((tmp_path / "result.json").read_text())
-    assert "runs" not in summary and summary["thesis"]["source"].startswith("thesis Table 3.2")
+    assert summary["table"]["prior"]["c"]["c70"]["n_reached"] == 3
+    assert (tmp_path / "coverage.png").stat().st_size > 10_000
+    assert "runs" not in summary and summary["runs_file"] == "runs.jsonl"
+    assert summary["thesis"]["source"].startswith("thesis Table 3.2")
+    assert not (tmp_path / "results.json").exists()
 
 
 def test_inplate_grid_uses_table_4_1_and_flags_unsafe_runs():
@@ -124,11 +128,11 @@ def test_inplate_grid_uses_table_4_1_and_flags_unsafe_runs():
     cfg = Config().replace(**{"explorer.grid": "inplate"})
     res = bm.run_benchmark(cfg, ["proposed"], 2, run_fn=unsafe, workers=1, progress=False,
                            oracle=False)
-    row = bm.table_rows(res)[0]
+    row = table_rows(res)[0]
     assert row["thesis c70 [m]"] == "1.85 ± 0.60" and row["thesis c83 [m]"] == "3.10 ± 1.55"
     assert row["thesis c80 [m]"] == "—"
     assert [(r.strategy, r.seed) for r in res.unsafe_runs] == [("proposed", 1)]
-    assert "DEFECT" in bm.table_markdown(res)
+    assert "DEFECT" in table_markdown(res)
 
 
 @pytest.mark.parametrize("override", [{"plate.width": 3.0, "plate.height": 1.5},
@@ -137,9 +141,9 @@ def test_inplate_grid_uses_table_4_1_and_flags_unsafe_runs():
 def test_no_thesis_columns_beside_a_set_up_the_thesis_did_not_simulate(override):
     res = bm.run_benchmark(Config().replace(**override), ["proposed"], 2, run_fn=fake_run,
                            workers=1, progress=False, oracle=False)
-    row = bm.table_rows(res)[0]
+    row = table_rows(res)[0]
     assert row["thesis c70 [m]"] == "—" and row["source"] == "—"
-    assert "Thesis columns: none" in bm.table_markdown(res)
+    assert "Thesis columns: none" in table_markdown(res)
 
 
 def test_bad_arguments():
@@ -159,7 +163,7 @@ def test_cli_writes_the_table_with_the_oracle_row(tmp_path, monkeypatch, capsys)
     rows = {r["method"]: r for r in csv.DictReader((tmp_path / "table.csv").open())}
     assert set(rows) == {"proposed", "prior", "oracle"}
     # the bound is below every strategy's c70 and is the default-plate value (test_oracle)
-    assert float(rows["oracle"]["c70 [m]"]) == pytest.approx(0.80, abs=0.04)
+    assert float(rows["oracle"]["c70_mean_m"]) == pytest.approx(0.80, abs=0.04)
     assert (tmp_path / "config.toml").exists()
     assert "oracle" in capsys.readouterr().out
     assert main(["benchmark", "--strategies", "nope", "--out", str(tmp_path)]) == 1

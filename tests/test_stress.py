@@ -79,7 +79,8 @@ def test_cli_writes_valid_rows_for_two_tiny_runs(tmp_path, capsys):
                  "--workers", "1", "--no-progress", "--plate", "0.8x0.6", "--start", "0.3,0.3",
                  "--config", str(tmp_path / "tiny.toml"), "--out", str(out)])
     assert code == 0
-    rows = json.loads((out / "stress.json").read_text())
+    result = json.loads((out / "result.json").read_text())
+    rows = result["rows"]
     assert [(r["scenario"], r["strength"]) for r in rows] == [
         ("none", 0.0), ("outlier_long", 0.2), ("daq_nan", 0.1)]
     for r in rows:
@@ -87,8 +88,8 @@ def test_cli_writes_valid_rows_for_two_tiny_runs(tmp_path, capsys):
         assert r["crashes"] == 0 and sum(r["ended"].values()) == 2
         assert 0.0 < r["coverage"] <= 1.0 and r["min_edge_distance_m"] > 0.05
         assert r["margin_violations"] == 0
-    result = json.loads((out / "result.json").read_text())
-    assert len(result["runs"]) == 6 and result["rows"] == rows
+    assert len(result["runs"]) == 6 and not (out / "stress.json").exists()
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 6
     assert (out / "table.md").read_text().startswith("| scenario |")
     assert (out / "stress.png").stat().st_size > 0 and (out / "config.toml").exists()
     assert "ugw stress: 3 scenarios x 1 strategies x 2 runs" in capsys.readouterr().out

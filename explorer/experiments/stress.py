@@ -1,10 +1,12 @@
 """The fault-injection campaign behind `ugw stress` (beyond the thesis).
 
 A cell is a fault scenario at one strength (explorer.sim.faults). Each cell runs every
-strategy N times through the benchmark's executor (`explorer.experiments.benchmark.run_jobs`:
-a spawn process pool with one BLAS thread per worker, seeds config.seed … config.seed + N − 1,
-the same world as `ugw benchmark`), with `FaultRun` as the run function: it builds the run,
-applies the scenario to its configuration and its seams, and runs it. A run that raises
+strategy N times, seeds config.seed … config.seed + N − 1 (the same world as `ugw
+benchmark`), with `FaultRun` as the run function: it builds the run, applies the scenario to
+its configuration and its seams, and runs it. All cells' runs go through the benchmark's
+executor at once (explorer.experiments.runs.execute: a spawn process pool with one BLAS
+thread per worker), and with a `RunLog` each finished run is on disk at once
+(explorer.experiments.campaign: Ctrl-C keeps it, `--resume` skips it). A run that raises
 anything is caught inside the job and comes back as a `CrashedRun` (its trace so far, stop
 reason "crash: <traceback>"), so one crash never stops the campaign; the crash is counted and
 its text goes to crashes.log. `summarize` gives the table row of each scenario, strength and
@@ -13,7 +15,6 @@ strategy.
 
 from __future__ import annotations
 
-import json
 import time
 import traceback
 from collections.abc import Sequence
@@ -23,10 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from explorer.experiments.benchmark import SAFETY_DISTANCE_M, RunRecord, check_jobs, run_jobs
+from explorer.experiments.benchmark import SAFETY_DISTANCE_M, check_jobs
+from explorer.experiments.campaign import RUNS_FILE, RunLog, write_runs
+from explorer.experiments.runs import Job, RunRecord, execute
 from explorer.sim.faults import SCENARIOS, FaultWrap, configure, scenario
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
+from ugw_slam.io.results import write_result
 
 #: stop reason of a crashed run; its record carries "crash: <traceback>"
 CRASH = "crash"
@@ -100,7 +104,11 @@ class CellRuns:
 
     cell: Cell
     records: list[RunRecord]
-    wall_time_s: float = 0.0
+
+    @property
+    def run_time_s(self) -> float:
+        """Sum of the cell's run times on their workers."""
+        return float(sum(r.wall_time_s for r in self.records))
 
 
 @dataclass
@@ -112,6 +120,8 @@ class Campaign:
     runs: int
     cells: list[CellRuns] = field(default_factory=list)
     wall_time_s: float = 0.0
+    #: runs loaded from runs.jsonl by --resume (not run again in this session)
+    resumed: int = 0
 
     def rows(self) -> list[dict[str, Any]]:
         return [summarize(c.cell, s, c.records) for c in self.cells for s in self.strategies]
@@ -124,31 +134,41 @@ def is_crash(record: RunRecord) -> bool:
     return record.stopped_because.startswith(f"{CRASH}:")
 
 
+def stress_jobs(cells: Sequence[Cell], strategies: Sequence[str], runs: int,
+                first_seed: int) -> list[Job]:
+    """Every cell × strategy × seed, in that order, tagged with the cell."""
+    return [Job(name, first_seed + k, FaultRun(cell.scenario, cell.strength),
+                (("scenario", cell.scenario), ("strength", cell.strength)))
+            for cell in cells for name in strategies for k in range(runs)]
+
+
 def run_campaign(config: Config, cells: Sequence[Cell], strategies: Sequence[str],
-                 runs: int, *, workers: int | None = None,
-                 progress: bool = True) -> Campaign:
-    """Run every cell × strategy × seed (see module docstring); nothing is written."""
+                 runs: int, *, workers: int | None = None, progress: bool = True,
+                 log: RunLog | None = None) -> Campaign:
+    """Run every cell × strategy × seed (see module docstring); only `log` is written to.
+
+    With `log`, every finished run is appended to it at once and the runs it already holds
+    are not run again. The progress bar counts the runs of all cells.
+    """
     if not cells:
         raise ConfigError("--scenarios: need at least one scenario")
-    check_jobs(strategies, runs, workers)
-    from tqdm import tqdm
-
-    t0 = time.perf_counter()
     strategies = tuple(dict.fromkeys(strategies))
-    campaign = Campaign(config, strategies, runs)
-    bar = tqdm(cells, desc="stress", unit="cell", disable=not progress)
-    for cell in bar:
-        bar.set_postfix_str(cell.label)
-        t1 = time.perf_counter()
-        records = run_jobs(config, strategies, runs, run_fn=FaultRun(cell.scenario, cell.strength),
-                           workers=workers, progress=progress)
-        campaign.cells.append(CellRuns(cell, records, time.perf_counter() - t1))
-    campaign.wall_time_s = time.perf_counter() - t0
-    return campaign
+    check_jobs(strategies, runs, workers)
+    t0 = time.perf_counter()
+    jobs = stress_jobs(cells, strategies, runs, config.seed)
+    resumed = 0 if log is None else sum(job.key in log.done for job in jobs)
+    records = execute(config, jobs, done=None if log is None else log.done,
+                      on_record=None if log is None else log.append, workers=workers,
+                      progress=progress, desc="stress")
+    per_cell = len(strategies) * runs
+    return Campaign(config, strategies, runs,
+                    [CellRuns(cell, records[k * per_cell:(k + 1) * per_cell])
+                     for k, cell in enumerate(cells)],
+                    time.perf_counter() - t0, resumed)
 
 
 def summarize(cell: Cell, strategy: str, records: Sequence[RunRecord]) -> dict[str, Any]:
-    """The stress.json row of one cell and strategy.
+    """The result.json row of one cell and strategy.
 
     Per (scenario, strength, strategy) the row holds: runs, crashes, margin_violations (runs
     whose smallest true sensor-to-edge distance is below SAFETY_DISTANCE_M = 5 cm), the
@@ -191,11 +211,13 @@ def table_markdown(campaign: Campaign) -> str:
                  ", ".join(f"{k} {v}" for k, v in row["ended"].items())]
         lines.append("| " + " | ".join(cells) + " |")
     cfg = campaign.config
+    resumed = (f" ({campaign.resumed} of the runs were done before --resume)"
+               if campaign.resumed else "")
     lines += ["", f"{campaign.runs} runs per scenario and strategy (seeds {cfg.seed}–"
               f"{cfg.seed + campaign.runs - 1}), grid `{cfg.explorer.grid}`, robot "
               f"`{cfg.robot.kind}`, backend `{cfg.backend.kind}`, plate "
               f"{cfg.plate.width:g}×{cfg.plate.height:g} m, start ({cfg.explorer.start_x:g}, "
-              f"{cfg.explorer.start_y:g}) m; wall time {campaign.wall_time_s:.0f} s.",
+              f"{cfg.explorer.start_y:g}) m; wall time {campaign.wall_time_s:.0f} s{resumed}.",
               f"margin viol.: runs whose smallest true sensor-to-edge distance is below "
               f"{100 * SAFETY_DISTANCE_M:g} cm; coverage and error coverage: medians of the "
               "final values."]
@@ -205,7 +227,7 @@ def table_markdown(campaign: Campaign) -> str:
 def _run_json(cell: Cell, record: RunRecord) -> dict[str, Any]:
     return {"scenario": cell.scenario, "strength": cell.strength,
             "strategy": record.strategy, "seed": record.seed,
-            "min_edge_distance_m": _finite(record.min_edge_distance_m),
+            "min_edge_distance_m": record.min_edge_distance_m,
             "coverage": record.final_coverage,
             "error_coverage": record.error_coverage[-1] if record.error_coverage else 0.0,
             "distance_m": record.distance_m[-1] if record.distance_m else 0.0,
@@ -214,17 +236,10 @@ def _run_json(cell: Cell, record: RunRecord) -> dict[str, Any]:
             "wall_time_s": round(record.wall_time_s, 3)}
 
 
-def _finite(value: float | None) -> float | None:
-    return value if value is not None and np.isfinite(value) else None
-
-
-def _dump(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
-
-
 def write_outputs(campaign: Campaign, out: Path) -> None:
-    """stress.json (the rows), result.json (rows, settings, every run), table.md,
-    crashes.log (one block per crashed run, empty when none) and stress.png."""
+    """result.json (the rows, the settings and every run's outcome), runs.jsonl (every run
+    with its trace, in job order), table.md, crashes.log (one block per crashed run, empty
+    when none) and stress.png."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -234,16 +249,18 @@ def write_outputs(campaign: Campaign, out: Path) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     rows = campaign.rows()
-    _dump(out / "stress.json", rows)
-    _dump(out / "result.json", {
+    write_runs(out, [({"scenario": c.cell.scenario, "strength": c.cell.strength}, r)
+                     for c in campaign.cells for r in c.records])
+    write_result(out / "result.json", {
         "runs_per_cell": campaign.runs, "strategies": list(campaign.strategies),
         "seed": campaign.config.seed, "safety_distance_m": SAFETY_DISTANCE_M,
-        "wall_time_s": campaign.wall_time_s,
+        "wall_time_s": campaign.wall_time_s, "resumed_runs": campaign.resumed,
         "cells": [{"scenario": c.cell.scenario, "strength": c.cell.strength,
                    "unit": SCENARIOS[c.cell.scenario].unit,
-                   "wall_time_s": c.wall_time_s} for c in campaign.cells],
+                   "run_time_s": c.run_time_s} for c in campaign.cells],
         "rows": rows,
-        "runs": [_run_json(c.cell, r) for c in campaign.cells for r in c.records]})
+        "runs": [_run_json(c.cell, r) for c in campaign.cells for r in c.records],
+        "runs_file": RUNS_FILE})
     (out / "table.md").write_text(table_markdown(campaign), encoding="utf-8")
     (out / "crashes.log").write_text(
         "".join(f"== {cell.label} {r.strategy} seed {r.seed}\n"
