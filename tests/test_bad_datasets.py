@@ -88,7 +88,7 @@ def test_writer_checksums_every_chunk(tmp_path: Path) -> None:
 
 
 def test_nan_poses_are_unknown_rows(tmp_path: Path) -> None:
-    """DESIGN.md: a NaN pose row means 'no tracker pose'; it reads as None, and the
+    """docs/dataset-format.md: a NaN pose row means 'no tracker pose'; it reads as None, and the
     ground-truth backend, which needs tracker poses, refuses a file that has none."""
     path = tmp_path / "untracked.h5"
     rng = np.random.default_rng(1)

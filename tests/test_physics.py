@@ -1,4 +1,4 @@
-"""Material and Rayleigh–Lamb dispersion against closed forms and the DESIGN sanity values."""
+"""Material and Rayleigh–Lamb dispersion against closed forms and the README's sanity values."""
 
 from __future__ import annotations
 

@@ -84,7 +84,7 @@ class ProcessResult:
         return max_corner_error(self.plate_estimate, self.plate_true)
 
     def to_json(self) -> dict[str, Any]:
-        """The result.json fields of `ugw process` (DESIGN.md) and a few more."""
+        """The result.json fields of `ugw process` (docs/result-format.md)."""
         est = self.plate_estimate
         return {
             "backend": self.backend, "grid": self.grid,

@@ -1,6 +1,6 @@
 """Frontier evaluation: information gain, travel distance and the utility (eqs. 3.13-3.17).
 
-The paper's form of the utility is used (DESIGN.md): U = α(1 − d̂) + (1 − α)Î, where both
+The paper's form of the utility is used (ECMR 2021): U = α(1 − d̂) + (1 − α)Î, where both
 factors are min-max normalised over the candidates (eq. 3.15).
 
 The information gain of a frontier point p_k (eq. 3.13) is the sum of the cell entropies

@@ -1,11 +1,11 @@
 """Plane geometry shared by every layer: edges as (r, θ) lines, convex plates, poses.
 
-Conventions (DESIGN.md): a line (r, θ) has the **outward** unit normal n = (cos θ, sin θ);
+Conventions: a line (r, θ) has the **outward** unit normal n = (cos θ, sin θ);
 the plate side is p·n ≤ r and the distance from an interior point p to the edge is
 r − p·n ≥ 0 (eq. 3.3 with a sign). A plate is a convex polygon with counter-clockwise
 corners; a rectangle is the special case with normals θ0 + kπ/2.
 A pose is (x, y, yaw) of the robot's rotation centre; the sensor sits at a fixed offset in
-the robot frame.
+the robot frame. docs/dataset-format.md ("Frames and conventions") states them all.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The echo-range measurement model shared by every estimating backend (pure numpy).
 
 The plate is one rectangle landmark with parameters m = (θ0, r0, r1, r2, r3): edge k is the
-line (r_k, θ0 + kπ/2) with outward normal n_k (DESIGN.md convention, the rectangle model of
+line (r_k, θ0 + kπ/2) with outward normal n_k (docs/dataset-format.md, the rectangle model of
 eq. 3.5). The first echo d* of a sensor at s is the distance to the nearest edge, so the
 predicted echo for an associated edge k is (eq. 3.3 with outward normals)
 

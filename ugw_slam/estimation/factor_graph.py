@@ -2,7 +2,7 @@
 run's odometry bias.
 
 Variables: x_i (Pose2) per measurement; the landmark m = (θ0, r0, r1, r2, r3) (Vector5), edge
-k the line (r_k, θ0 + kπ/2) with outward normal (eq. 3.5, DESIGN.md); the odometry bias
+k the line (r_k, θ0 + kπ/2) with outward normal (eq. 3.5, docs/dataset-format.md); the odometry bias
 β = (scale s, heading drift ω [rad/m]) (Vector2, odometry_model.py). Factors (factors.py):
 Pose2 priors on the first pose (start ∘ first increment) and on every external (AR-tag /
 tracker) pose; per increment a biased odometry factor on (x_{i−1}, x_i, β), std from

@@ -1,4 +1,4 @@
-"""Coverage metrics against the true plate (DESIGN.md).
+"""Coverage metrics against the true plate (docs/result-format.md, "ugw explore").
 
 coverage       = area of cells labelled in-plate whose centre lies inside the true plate,
                  over the true plate's area;

@@ -2,8 +2,9 @@
 
 Each measurement i with sensor position p_i and envelope e_i(d) (eq. 3.2) votes for every
 line (r, θ) at the distance d = r − p_i·n(θ) ≥ 0 from the sensor, n(θ) = (cos θ, sin θ)
-being the outward normal (DESIGN.md). Lines on the far side of the sensor (d < 0) get
-nothing: an edge is always in front of the outward normal seen from a point on the plate.
+being the outward normal (docs/dataset-format.md, "Frames and conventions"). Lines on the
+far side of the sensor (d < 0) get nothing: an edge is always in front of the outward normal
+seen from a point on the plate.
 `BeamformingMap` stores L on a (θ, ρ) grid with r relative to the grid centre.
 """
 

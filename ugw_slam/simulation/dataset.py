@@ -1,7 +1,8 @@
 """Synthetic format-v1 datasets from the pulse-echo simulator (paths: `simulate_dataset`).
 
 A path is a sequence of true robot poses (x, y, yaw) in the world frame, which plays the
-tracker's frame (DESIGN.md); the sensor sits at pose ∘ sensor_offset. Per pose the file gets:
+tracker's frame (docs/dataset-format.md); the sensor sits at pose ∘ sensor_offset.
+Per pose the file gets:
 - z(t) from `PulseEchoSimulator` at the true sensor position (SNR, S0, second-order echoes,
   crosstalk, outliers and the model mismatch simulation.velocity_scale; the file's velocity
   attributes are the nominal material's, so a mismatch stays a mismatch when processed);
