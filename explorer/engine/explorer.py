@@ -4,8 +4,11 @@ One measurement: the sensor acquires a record, the safeguard has it sensed, the 
 says where it was taken, the maps take it through the echo gate, the localizer keeps the
 maps on its belief, and the observer sees the state. Between measurements the planner
 re-checks the goal and the mover drives the sensor Δ = explorer.measure_step along the
-safe path. The run stops when no valid frontier is left, at explorer.max_distance, when the
-safeguard or a part says so, or when an acquisition still fails after ACQUISITION_RETRIES.
+safe path; the safeguard hears every drive command (its prediction of the sensor), and the
+planner's margin widens with the tracker's position spread the safeguard measures. The run
+stops when no valid frontier is left, at explorer.max_distance (MIN_MOTION says when it is
+reached), when the safeguard or a part says so, or when an acquisition still fails after
+ACQUISITION_RETRIES.
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ STOP_MAX_DISTANCE = "max_distance"
 STOP_ACQUISITION = "acquisition_fault"
 #: a failed acquisition (HardwareError) is tried again this many times before the run stops
 ACQUISITION_RETRIES = 3
+#: the least sensor travel [m] the loop asks of the mover: a shorter motion counts as none,
+#: and the run is at explorer.max_distance once less than this is left of it, or once the
+#: mover makes no motion on a step the cap cut short
+MIN_MOTION = 1e-6
 #: measurements taken again in place, before a stop for want of a valid frontier, when an
 #: echo was rejected since the last plan (docs/decisions.md, "engine")
 RECHECKS = 3
@@ -168,7 +175,7 @@ class Explorer:
         timed, before = False, None   # replanning only for s_exp; the goal before this one
         rechecks, planned = 0, 0      # measurements in place; rejected echoes at the last plan
         while not stopped:
-            if self.travelled >= ex.max_distance - 1e-9:
+            if self.travelled > ex.max_distance - MIN_MOTION:
                 return STOP_MAX_DISTANCE
             if need_plan:
                 plan = self._replan()
@@ -186,8 +193,11 @@ class Explorer:
                     before, goal = goal, plan.goal
                     waypoints = list(plan.path.waypoints[1:])
                     self.state.goal, self.state.waypoints = goal, waypoints
-            moved = self._advance(waypoints, min(ex.measure_step, ex.max_distance - self.travelled))
-            if moved < 1e-6:
+            step = min(ex.measure_step, ex.max_distance - self.travelled)
+            moved = self._advance(waypoints, step)
+            if moved < MIN_MOTION:
+                if step < ex.measure_step:   # the rest of the cap is below what the mover
+                    return STOP_MAX_DISTANCE  # drives (a unicycle stops 0.1 mm short)
                 planner.mark_goal(goal, self.localizer.sensor_xy)
                 need_plan = True
                 continue
@@ -200,6 +210,7 @@ class Explorer:
         return stopped
 
     def _replan(self) -> Plan | str:
+        self.planner.widen(self.safeguard.pose_spread())
         plan = self.planner.replan(self.localizer.sensor_xy, self.localizer.heading())
         self.state.plate_estimate = self.planner.plate_estimate
         self.state.frontiers = self.planner.frontiers
@@ -211,6 +222,7 @@ class Explorer:
         longer valid, when the rest of the path has left the safe region, or (multi-step
         strategies) after s_exp of travel. Returns (replan, timed replan)."""
         planner, xy = self.planner, self.localizer.sensor_xy
+        planner.widen(self.safeguard.pose_spread())
         valid = planner.goal_is_valid(goal)
         planner.set_aside_near(xy)
         if not waypoints and planner.stops_short(goal, xy):
@@ -223,10 +235,12 @@ class Explorer:
         return must or timed, timed
 
     def _advance(self, waypoints: list[FloatArray], step: float) -> float:
-        """Drive the sensor up to `step` along the waypoints; returns the travelled length."""
+        """Drive the sensor up to `step` along the waypoints, each command told to the
+        safeguard; returns the travelled length."""
         moved = 0.0
-        while waypoints and step - moved > 1e-6:
+        while waypoints and step - moved >= MIN_MOTION:
             travelled, reached = self.mover.drive_towards(waypoints[0], step - moved)
+            self.safeguard.drove(waypoints[0], travelled)
             moved += travelled
             if reached:
                 waypoints.pop(0)

@@ -1,7 +1,9 @@
 """The two localizers: the external tracker (ground truth, the thesis) and a SLAM session.
 
 - `TrackerLocalizer`: the tracker's sensor position (an AR tag gives the yaw with it),
-  checked by the safeguard for LOST readings and jumps; such a position is not mapped.
+  checked by the safeguard for LOST readings and jumps; such a position is not mapped, and
+  the belief is then where the drive commands since the last accepted reading put the sensor
+  (`Safeguard.predicted`).
 - `SlamLocalizer`: the odometry increment and the echoes of each measurement go to a
   `SlamSession` (ugw_slam.estimation.session), whose current pose is the belief; the maps
   follow the smoothed trajectory (`SlamSession.follow`).
@@ -46,7 +48,8 @@ class Odometry(Protocol):
 
 
 class TrackerLocalizer:
-    """Ground-truth poses: the tracker, as the safeguard lets it through."""
+    """Ground-truth poses: the tracker, as the safeguard lets it through; a refused reading
+    leaves the safeguard's prediction from the drive commands."""
 
     def __init__(self, tracker: Tracker, safeguard: Safeguard, start_xy: FloatArray) -> None:
         self.tracker = tracker
@@ -55,8 +58,7 @@ class TrackerLocalizer:
 
     def locate(self, observation: EchoObservation | None, travelled: float) -> Fix:
         tracked = self.safeguard.check_pose(self.tracker.sensor_xy(), travelled)
-        if tracked is not None:
-            self.sensor_xy = tracked
+        self.sensor_xy = tracked if tracked is not None else self.safeguard.predicted
         return Fix(self.sensor_xy, mappable=tracked is not None)
 
     def heading(self) -> float:

@@ -2,8 +2,10 @@
 strategy → safe path, with the points the sensor cannot approach set aside.
 
 - The safe region is the in-plate cells whose clearance bound keeps the safety margin
-  (`safe_cells`); a candidate is a frontier point that passes ValidPoints (R ≥ ρ) and that
-  some safe motion brings at least Δ = explorer.measure_step closer (`approachable`).
+  (`safe_cells`); the margin widens with the tracker's position spread (`widen`), and a
+  sensor believed just outside the safe cells goes straight back first (`_rejoin`). A
+  candidate is a frontier point that passes ValidPoints (R ≥ ρ) and that some safe motion
+  brings at least Δ = explorer.measure_step closer (`approachable`).
 - A goal the path planner cannot serve is set aside and the strategy asked again. Standing
   at the margin, the valid points within 2ρ that no safe motion brings closer are set
   aside: the sensor is as close to them as it may come. A set-aside point is readmitted
@@ -36,6 +38,9 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 STOP_NO_VALID = "no_valid_frontier"
+#: a disk mapped at a tracked position is taken to lie within this many times the tracker's
+#: per-axis position spread σ̂ of the true one (`widen`)
+POSE_SIGMAS = 3.0
 
 
 def blind_range(config: Config) -> float:
@@ -95,7 +100,7 @@ class FrontierPlanner:
         self.maps = maps
         self.strategy = strategy
         self.ex = explorer
-        self.margin = margin
+        self.base_margin = self.margin = margin
         self.rng = rng
         self.spec = maps.spec
         self.set_aside = SetAside(self.spec.shape)
@@ -103,37 +108,66 @@ class FrontierPlanner:
         self.unreachable = 0
         self.frontiers: Frontiers | None = None
         self.plate_estimate: Plate | None = None
-        self._safe: tuple[int, BoolArray] | None = None
+        self._safe: tuple[tuple[int, float], BoolArray] | None = None
+        self._rejoined: tuple[object, tuple[int, int], BoolArray, FloatArray | None] | None = None
         self._reach: tuple[BoolArray, FloatArray, ReachMap] | None = None
 
     # -- the safe region ------------------------------------------------------------------
-    def safe(self, sensor_xy: FloatArray) -> BoolArray:
-        """Cells the sensor may cross now (kept until the maps change)."""
-        if self._safe is None or self._safe[0] != self.maps.version:
+    def widen(self, spread: float) -> None:
+        """Margin = base + max(0, POSE_SIGMAS·σ̂ − explorer.echo_tolerance) for a tracker
+        position spread σ̂ [m]. K holds the disks B(ŝ_k, d*_k − tolerance) of echoes mapped at
+        tracked positions ŝ_k = s_k + n_k; such a disk lies in the true B(s_k, d*_k) while
+        |n_k| ≤ tolerance, and beyond that K's support h(θ) in c(x) = min_θ (h(θ) − x·n(θ))
+        may exceed the true one by up to |n_k| − tolerance, |n_k| ≤ 3σ̂
+        (docs/decisions.md)."""
+        widening = POSE_SIGMAS * float(spread) - self.ex.echo_tolerance
+        self.margin = self.base_margin + max(widening, 0.0)
+
+    def _base(self) -> BoolArray:
+        """The safe cells (kept until the maps or the margin change)."""
+        key = (self.maps.version, self.margin)
+        if self._safe is None or self._safe[0] != key:
             in_plate = self.maps.mapper.in_plate
-            safe = safe_cells(in_plate, self.maps.clearance.mask(self.margin, within=in_plate))
-            self._rejoin(safe, sensor_xy)
-            self._safe = (self.maps.version, safe)
+            self._safe = (key, safe_cells(in_plate,
+                                          self.maps.clearance.mask(self.margin, within=in_plate)))
         return self._safe[1]
 
-    def _rejoin(self, safe: BoolArray, sensor_xy: FloatArray, reach: int = 3) -> None:
+    def safe(self, sensor_xy: FloatArray) -> BoolArray:
+        """Cells the sensor may cross now: the safe cells and its way back into them."""
+        return self._rejoin(sensor_xy)[0]
+
+    def _rejoin(self, sensor_xy: FloatArray,
+                reach: int = 3) -> tuple[BoolArray, FloatArray | None]:
         """A sensor believed a few mm outside the safe cells (the estimate moved after the
-        plan) may go straight back to the nearest safe cell within `reach` cells: that line
-        of cells counts as safe (docs/decisions.md)."""
-        if not self.spec.contains(sensor_xy[None, :])[0]:
-            return
-        i, j = (int(k[0]) for k in self.spec.index(sensor_xy))
-        if safe[i, j]:
-            return
-        r0, c0 = max(i - reach, 0), max(j - reach, 0)
-        rows, cols = np.nonzero(safe[r0:i + reach + 1, c0:j + reach + 1])
-        if rows.size == 0:
-            return
-        k = int(np.argmin((rows + r0 - i) ** 2 + (cols + c0 - j) ** 2))
-        ti, tj = rows[k] + r0, cols[k] + c0
-        n = max(abs(ti - i), abs(tj - j)) + 1
-        line = np.rint(np.linspace((i, j), (ti, tj), n)).astype(int)
-        safe[line[:, 0], line[:, 1]] = True
+        plan, or tracker noise) may go straight back to the nearest safe cell within `reach`
+        cells: that line of cells counts as safe, and the cell's centre is returned as where
+        every path starts (`_choose`), so the line is no way outwards (docs/decisions.md).
+        Returns (safe cells with the line, its end or None when no line is needed or none is
+        within reach); kept for the safe cells and the sensor's cell."""
+        base = self._base()
+        inside = bool(self.spec.contains(sensor_xy[None, :])[0])
+        cell = (-1, -1)
+        if inside:
+            ii, jj = self.spec.index(sensor_xy)
+            cell = (int(ii[0]), int(jj[0]))
+        cached = self._rejoined
+        if cached is not None and cached[0] is base and cached[1] == cell:
+            return cached[2], cached[3]
+        safe, target = base, None
+        i, j = cell
+        if inside and not base[i, j]:
+            r0, c0 = max(i - reach, 0), max(j - reach, 0)
+            rows, cols = np.nonzero(base[r0:i + reach + 1, c0:j + reach + 1])
+            if rows.size:
+                k = int(np.argmin((rows + r0 - i) ** 2 + (cols + c0 - j) ** 2))
+                ti, tj = rows[k] + r0, cols[k] + c0
+                n = max(abs(ti - i), abs(tj - j)) + 1
+                line = np.rint(np.linspace((i, j), (ti, tj), n)).astype(int)
+                safe = base.copy()
+                safe[line[:, 0], line[:, 1]] = True
+                target = self.spec.origin + (np.array([tj, ti]) + 0.5) * self.spec.cell
+        self._rejoined = (base, cell, safe, target)
+        return safe, target
 
     def reach(self, sensor_xy: FloatArray) -> ReachMap:
         """The sensor's safe component and nearest cells over the in-plate box (kept for the
@@ -183,16 +217,23 @@ class FrontierPlanner:
     def _choose(self, fr: Frontiers, candidates: BoolArray, safe: BoolArray,
                 sensor_xy: FloatArray, heading: float | None) -> Plan | None:
         """The strategy's goal among the candidates and a safe path to it; a goal the path
-        planner cannot serve is set aside and the strategy asked again."""
+        planner cannot serve is set aside and the strategy asked again. A sensor outside the
+        safe cells first goes back into them (`_rejoin`): the path runs through the safe
+        cells alone from there."""
         echoes = self.maps.clearance.echoes()
+        _, back = self._rejoin(sensor_xy)
+        start, cells = (sensor_xy, safe) if back is None else (back, self._base())
         while candidates.any():
             idx = np.flatnonzero(candidates)
             ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.plate_estimate,
                                    heading, echoes)
             choice = self.strategy.choose(ctx, self.rng)
             k = idx[choice]
-            path = plan_path(safe, self.spec, sensor_xy, fr.xy[k],
+            path = plan_path(cells, self.spec, start, fr.xy[k],
                              tail=self.margin + 3 * self.spec.cell)
+            if back is not None:   # back into the safe cells first, even if no further
+                onward = back[None, :] if path is None else path.waypoints
+                path = Path(np.vstack([sensor_xy, onward]), path is not None and path.reaches_goal)
             if path is not None and path.length > 1e-3:
                 self.strategy.accept(ctx, choice)
                 return Plan(fr.xy[k], path)
