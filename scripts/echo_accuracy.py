@@ -8,6 +8,13 @@ and crosstalk on, S0 at 20 % of A0. Prints one JSON line per detector:
 
     python scripts/echo_accuracy.py --positions 500 --seed 0 [--fs 500e3]
     python scripts/echo_accuracy.py --set simulation.velocity_scale=1.03   # model mismatch
+
+The true propagation is the [simulation] keys velocity_scale, thickness,
+transducer_center_shift, transducer_bandwidth and attenuation_db_per_m; the detector's model
+the [propagation] keys (e.g. the `calibration.toml` of `ugw calibrate` through --config):
+
+    python scripts/echo_accuracy.py --set simulation.thickness=0.005 \
+        --set simulation.transducer_center_shift=-0.1 --set simulation.transducer_bandwidth=0.6
 """
 
 from __future__ import annotations

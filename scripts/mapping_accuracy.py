@@ -7,12 +7,21 @@ Prints one JSON line per plate:
 {"plate": "WxH:angle:x0,y0", "max_corner_error_m": …, "angle_error_deg": …}.
 
     python scripts/mapping_accuracy.py --seed 0
+
+A model mismatch is the [simulation] truth keys (velocity_scale, thickness,
+transducer_center_shift, transducer_bandwidth, attenuation_db_per_m) through --set or
+--config; --calibrate estimates the model from the path's records and the true positions
+first (`ugw_slam.estimation.calibration.calibrate`, as `ugw process` does) and adds the
+estimate to the line:
+
+    python scripts/mapping_accuracy.py --set simulation.velocity_scale=0.92 --calibrate
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +44,11 @@ def lawnmower(width: float, height: float, margin: float = 0.2, step: float = 0.
 
 
 def run_plate(spec_str: str, cfg: Config, seed: int, grid: str = "occupancy",
-              step: float = 0.1, lane: float = 0.2, figure: Path | None = None) -> dict:
+              step: float = 0.1, lane: float = 0.2, figure: Path | None = None,
+              calibrate: bool = False) -> dict:
     """Run the lawn-mower path on one plate and return the JSON record (and, with
-    `figure`, save the beamforming map and grid figure there as PNG)."""
+    `figure`, save the beamforming map and grid figure there as PNG); `calibrate`: sense
+    with the model estimated from the records first."""
     from ugw_slam.sensing.pipeline import SensingPipeline
     from ugw_slam.simulation.simulator import PulseEchoSimulator
 
@@ -45,19 +56,34 @@ def run_plate(spec_str: str, cfg: Config, seed: int, grid: str = "occupancy",
     plate = Plate.rectangle(w, h, np.deg2rad(angle), (x0, y0))
     path = plate_to_world(lawnmower(w, h, step=step, lane=lane), np.deg2rad(angle), (x0, y0))
     sim = PulseEchoSimulator.from_config(cfg, plate)
-    pipe = SensingPipeline.from_config(cfg)
     spec = GridSpec.around(path[0], cfg.mapping.grid_margin, cfg.mapping.cell_size)
     mapper = PlateMapper(cfg, spec, grid)
     rng = np.random.default_rng(seed)
-    for p in path:
-        mapper.update(p, pipe.process(sim.measure(p, rng)))
+    records = np.stack([sim.measure(p, rng) for p in path])
+    extra: dict = {}
+    if calibrate:
+        from ugw_slam.estimation.calibration import calibrate as estimate
+        from ugw_slam.estimation.calibration import propagation_json
+
+        cal = estimate(cfg, records, path)
+        observations = cal.observations
+        p = propagation_json(cal.config, cal)
+        extra = {k: p[k] for k in ("a0_group_velocity_m_s", "a0_group_velocity_sigma_m_s",
+                                   "velocity_scale", "thickness_m",
+                                   "transducer_center_shift", "transducer_bandwidth",
+                                   "attenuation_db_per_m")}
+    else:
+        observations = SensingPipeline.from_config(cfg).process_batch(records)
+    for p, obs in zip(path, observations, strict=True):
+        mapper.update(p, obs)
     est = mapper.estimate()
     assert est is not None
     err, ang = rectangle_errors(est, plate)
     if figure is not None:
         save_figure(figure, mapper, plate, path)
     return {"plate": spec_str, "max_corner_error_m": round(err, 5),
-            "angle_error_deg": round(ang, 4), "grid": grid, "measurements": len(path)}
+            "angle_error_deg": round(ang, 4), "grid": grid, "measurements": len(path),
+            **extra}
 
 
 def save_figure(out: Path, mapper: PlateMapper, plate: Plate, path: np.ndarray) -> None:
@@ -88,11 +114,20 @@ def main() -> None:
     ap.add_argument("--grid", choices=("occupancy", "inplate"), default="occupancy")
     ap.add_argument("--figures", type=Path, default=None, metavar="DIR",
                     help="also write one PNG per plate into DIR")
+    ap.add_argument("--config", type=Path, default=None, help="TOML configuration file")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a config value, e.g. simulation.velocity_scale=0.92")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="estimate the propagation model from the records first")
     args = ap.parse_args()
-    cfg = Config()
+    cfg = Config.from_toml(args.config) if args.config else Config()
+    for item in args.set:
+        key, _, value = item.partition("=")
+        cfg = cfg.replace(**{key: tomllib.loads(f"v = {value}")["v"]})
     for k, spec in enumerate(PLATES):
         fig = None if args.figures is None else args.figures / f"mapping_{k}_{args.grid}.png"
-        print(json.dumps(run_plate(spec, cfg, args.seed, args.grid, figure=fig)), flush=True)
+        print(json.dumps(run_plate(spec, cfg, args.seed, args.grid, figure=fig,
+                                   calibrate=args.calibrate)), flush=True)
 
 
 if __name__ == "__main__":

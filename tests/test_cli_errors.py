@@ -36,7 +36,7 @@ def _check(code: int, err: str, expected_code: int, *needles: str) -> None:
 
 def _argv(command: str, tmp_path: Path, *extra: str) -> list[str]:
     """A command line that would start work, plus `extra`; --out in tmp_path."""
-    positional = [str(tmp_path / "absent.h5")] if command == "process" else []
+    positional = [str(tmp_path / "absent.h5")] if command in ("process", "calibrate") else []
     return [command, *positional, *extra]
 
 
@@ -118,6 +118,9 @@ SPECIFIC = [
     (["process", "FILE"], 1, "FILE: not a readable ugw-dataset HDF5 file"),
     (["process", "MISSING.h5", "--backend", "oracle"], 2, "argument --backend: invalid choice"),
     (["process"], 2, "the following arguments are required: DATASET.h5"),
+    (["calibrate", "MISSING.h5"], 1, "MISSING.h5: no such dataset file"),
+    (["calibrate", "FILE"], 1, "FILE: not a readable ugw-dataset HDF5 file"),
+    (["calibrate"], 2, "the following arguments are required: DATASET.h5"),
     (["simulate-dataset", "--dataset", "DIR/sub/x.h5"], 1, "cannot create dataset file"),
     (["simulate-dataset", "--dataset", "FILE"], 1, "dataset file exists; choose another file "
                                                     "or pass --overwrite"),

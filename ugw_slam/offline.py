@@ -2,7 +2,8 @@
 
 Every measurement z(t) goes through the `SensingPipeline` (eq. 3.1 correlation, eq. 3.2
 envelope, Algorithm 3 / matching-pursuit first echo d*) at the dataset's own sampling rate,
-with the propagation model built from the dataset's attributes (`dataset_config`); the poses
+with the propagation model built from the dataset's attributes (`dataset_config`) and, by
+default, estimated from the records first (`ugw_slam.estimation.calibration`); the poses
 come from the tracker (``ground-truth``, the thesis mode) or from a SLAM backend over the
 odometry, and the `PlateMapper` gives the plate estimate (eq. 3.5). `process_dataset`
 describes each step.
@@ -24,6 +25,9 @@ from ugw_slam.core.geometry import Plate, sensor_position
 from ugw_slam.core.se2 import between, compose
 from ugw_slam.estimation import BACKENDS
 from ugw_slam.estimation.base import heard_echoes
+from ugw_slam.estimation.calibration import Calibration, CalibrationError
+from ugw_slam.estimation.calibration import calibrate as estimate_propagation
+from ugw_slam.estimation.calibration import propagation_json as _propagation_json
 from ugw_slam.estimation.session import SlamSession
 from ugw_slam.evaluation.trajectory import max_corner_error
 from ugw_slam.io.dataset import Dataset, read_dataset
@@ -67,6 +71,8 @@ class ProcessResult:
     mapper: PlateMapper
     plate_true: Plate | None = None     # /ground_truth corners, when the file has them
     plate_landmark: Plate | None = None  # SLAM backends: the backend's own plate estimate
+    calibration: Calibration | None = None  # the estimated propagation model
+    calibration_skipped: str | None = None  # why it was not estimated (None: it was, or off)
 
     @property
     def plate_estimate(self) -> Plate | None:
@@ -103,6 +109,8 @@ class ProcessResult:
             "echo_m": self.echoes,
             "grid_spec": {"origin": list(self.mapper.spec.origin),
                           "cell": self.mapper.spec.cell, "shape": list(self.mapper.spec.shape)},
+            "propagation": _propagation_json(self.config, self.calibration,
+                                             self.calibration_skipped),
         }
 
 
@@ -170,9 +178,25 @@ def _sense(pipeline: SensingPipeline, dataset: Dataset,
     return out
 
 
+def calibrate_dataset(ds: Dataset, cfg: Config) -> tuple[Calibration | None, str | None]:
+    """The propagation model estimated from the rows with a tracker pose, or (None, why not)
+    when they do not determine it (`ugw_slam.estimation.calibration.calibrate`)."""
+    rows = np.flatnonzero(np.isfinite(ds.pose).all(axis=1))
+    if rows.size == 0:
+        return None, "no tracker pose"
+    xy = sensor_position(ds.pose[rows], np.asarray(ds.meta.sensor_offset, dtype=float))
+    try:
+        return estimate_propagation(cfg, ds.signal[rows], xy, rows=rows.tolist()), None
+    except CalibrationError as exc:
+        return None, str(exc)
+    except SignalError as exc:
+        raise DatasetError(f"{ds.path}: /measurements/signal: {exc}") from None
+
+
 def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
                     backend: str = "ground-truth", grid: str = "occupancy", *,
-                    tracker_priors: bool = True) -> ProcessResult:
+                    tracker_priors: bool = True, calibrate: bool | None = None
+                    ) -> ProcessResult:
     """Echoes, poses and plate estimate of a recorded run.
 
     The propagation model is built from the dataset's attributes (sampling_rate,
@@ -205,6 +229,12 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
 
     `tracker_priors` (SLAM backends): give the tracker poses to the backend as priors;
     when false only the start pose comes from the tracker.
+
+    `calibrate` (default: propagation.calibrate, true): estimate the propagation model from
+    the records at the tracked positions first (`calibrate_dataset`) and sense with it; the
+    result's configuration holds the estimate in [propagation] (calibrate = false, so that it
+    repeats the run). When the data do not determine the model, the configured one is kept
+    and `ProcessResult.calibration_skipped` says why. False keeps the configured model.
     """
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     if backend not in BACKENDS:
@@ -219,6 +249,14 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
     except ConfigError as exc:
         raise DatasetError(f"{ds.path}: records of {ds.signal.shape[1]} samples at "
                            f"{ds.meta.sampling_rate:g} Hz cannot be processed: {exc}") from None
+    calibration, skipped = None, None
+    if cfg.propagation.calibrate if calibrate is None else calibrate:
+        calibration, skipped = calibrate_dataset(ds, cfg)
+        if calibration is not None:
+            cfg = calibration.config
+            pipeline = SensingPipeline.from_config(cfg)
+    elif cfg.propagation.calibrate:
+        cfg = cfg.replace(**{"propagation.calibrate": False})
     offset = np.asarray(ds.meta.sensor_offset, dtype=float)
     plate_true = None if ds.ground_truth_corners is None else Plate(ds.ground_truth_corners)
     landmark = None
@@ -231,7 +269,8 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
                                "factor-graph)")
         poses = ds.pose[rows]
         sensor_xy = sensor_position(poses, offset)
-        observations = _sense(pipeline, ds, rows)
+        observations = (_sense(pipeline, ds, rows) if calibration is None
+                        else list(calibration.observations))
         detected = [o.first_echo for o in observations]
         spec = grid_for_path(sensor_xy, detected, cfg)
         echoes = gate_echoes(spec, sensor_xy, detected, cfg.explorer.echo_gate,
@@ -255,7 +294,7 @@ def process_dataset(dataset: Dataset | str | Path, config: Config | None = None,
         rows=rows,
         times=ds.time[rows], trajectory=poses, sensor_xy=sensor_xy, echoes=echoes,
         observations=observations, mapper=mapper, plate_true=plate_true,
-        plate_landmark=landmark)
+        plate_landmark=landmark, calibration=calibration, calibration_skipped=skipped)
 
 
 def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: SensingPipeline,

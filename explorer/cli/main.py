@@ -28,6 +28,9 @@ from explorer.cli.common import (  # noqa: E402
 SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("benchmark", "explorer.cli.benchmark",
      "Monte-Carlo comparison of strategies (c_X tables, coverage bands, physical bound)"),
+    ("calibrate", "explorer.cli.calibrate",
+     "estimate the propagation model of a recorded dataset (velocities, thickness, transducer, "
+     "attenuation) with uncertainties, as a TOML for --config"),
     ("dispersion", "explorer.cli.dispersion",
      "A0/S0 phase and group velocity curves (Rayleigh–Lamb) as PNG and CSV"),
     ("echo", "explorer.cli.echo",

@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-tracker", action="store_true",
                         help="SLAM backends: use the tracker only for the start pose, not as "
                              "priors on every pose")
+    parser.add_argument("--no-calibrate", action="store_true",
+                        help="keep the stated propagation model (default: estimate it from "
+                             "the records and tracked positions first, as ugw calibrate)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
@@ -34,6 +37,8 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out["backend.kind"] = args.backend
     if args.grid is not None:
         out["explorer.grid"] = args.grid
+    if args.no_calibrate:
+        out["propagation.calibrate"] = False
     return out
 
 
@@ -54,6 +59,20 @@ def _figures(result: Any, out: Path) -> list[str]:
                          estimate=result.estimate, blind_range=blind_range(result.config))
     fig.savefig(out / "beamforming.png", dpi=110)
     return ["grid.png", "beamforming.png"]
+
+
+def model_line(p: dict[str, Any]) -> str:
+    """'A0 group velocity 2802 ± 5 m/s at 100 kHz (stated 3043), ...' of a result's
+    `propagation` object."""
+    at = (f"at {p['center_frequency_hz'] / 1e3:g} kHz "
+          f"(stated {p['stated_a0_group_velocity_m_s']:.0f})")
+    if not p["calibrated"]:
+        why = f" (not estimated: {p['skipped_because']})" if p["skipped_because"] else ""
+        return (f"propagation model as configured{why}, A0 group velocity "
+                f"{p['a0_group_velocity_m_s']:.0f} m/s {at}")
+    return (f"estimated A0 group velocity {p['a0_group_velocity_m_s']:.0f} ± "
+            f"{p['a0_group_velocity_sigma_m_s']:.0f} m/s {at}, thickness "
+            f"{1e3 * p['thickness_m']:.2f} mm")
 
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
@@ -77,5 +96,5 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     skipped = f" ({result.n_skipped} skipped without pose)" if result.n_skipped else ""
     print(f"ugw process: {result.n_processed} of {result.n_measurements} measurements"
           f"{skipped}, {result.n_echoes_detected} first echoes, backend {result.backend}; "
-          f"{plate}{error}; results in {out}")
+          f"{model_line(data['propagation'])}; {plate}{error}; results in {out}")
     return 0

@@ -12,7 +12,8 @@ Both sides are real for real or imaginary p, q (sin(vh)/v → sinh(|v|h)/|v|, co
 each term is divided by cosh(|p|h)·cosh(|q|h) and by k⁴ so nothing overflows. The phase
 velocity of A0 is the only root below c_R, S0 the lowest symmetric root above c_R; the
 group velocity is c_g = dω/dk = −(∂F/∂k)/(∂F/∂ω) along F(ω, k) = 0. `lamb_curves` gives k,
-phase and group velocity of both modes against frequency [Hz].
+phase and group velocity of both modes against frequency [Hz]; `unit_curves` solves once at
+unit thickness and scales onto any thickness and velocity scale (f·d similarity).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from ugw_slam.core.errors import ConfigError
@@ -154,3 +156,74 @@ def lamb_curves(material: Material, thickness: float, frequencies: ArrayLike) ->
     curves = DispersionCurves(f, wavenumber, phase, group)
     _CACHE[key] = curves
     return curves
+
+
+#: x = f·d range [Hz·m] of the unit curves at first (8.2 MHz·mm; doubled when a model needs more)
+UNIT_FD_MAX = 8192.0
+#: nodes of the unit curves, uniform in √(f·d) (phase error < 1 mrad over a 4 m round trip
+#: against a direct solve up to 300 kHz at 6 mm; docs/decisions.md)
+UNIT_NODES = 256
+
+
+@dataclass(frozen=True, eq=False)
+class UnitCurves:
+    """A0/S0 of one material against x = f·d, to scale onto any thickness and velocity scale.
+
+    The Rayleigh–Lamb equations depend on frequency and thickness only through f·d, so one
+    solve at unit thickness gives every thickness: k(f; d) = K(f·d)/d with K = k·d, and
+    c_g(f; d) = C_g(f·d). A uniform velocity scale v (every phase and group velocity × v,
+    i.e. both bulk velocities and the thickness × v) gives k = K(f·d)/(d·v) and c_g =
+    v·C_g(f·d). K and C_g are cubic splines against u = √x, in which K_A0 ∝ u and
+    K_S0 ∝ u² near x = 0 (K(0) = 0, C_g,A0(0) = 0, C_g,S0(0) = c_P are added exactly).
+    """
+
+    material: Material
+    fd_max: float
+    _k: dict[str, CubicSpline]
+    _cg: dict[str, CubicSpline]
+
+    def _u(self, frequencies: ArrayLike, thickness: float) -> FloatArray:
+        x = np.asarray(frequencies, dtype=float) * float(thickness)
+        if np.any(x < 0.0) or np.any(x > self.fd_max * (1.0 + 1e-12)):
+            raise ConfigError(f"dispersion: f·d up to {float(np.max(x)):g} Hz·m is outside the "
+                              f"unit curves (0 to {self.fd_max:g})")
+        return np.sqrt(x)
+
+    def wavenumber(self, mode: str, frequencies: ArrayLike, thickness: float,
+                   velocity_scale: float = 1.0) -> FloatArray:
+        """k(f) = K(f·d)/(d·v) [rad/m]."""
+        return self._k[mode](self._u(frequencies, thickness)) / (thickness * velocity_scale)
+
+    def group_velocity(self, mode: str, frequencies: ArrayLike, thickness: float,
+                       velocity_scale: float = 1.0) -> FloatArray:
+        """c_g(f) = v·C_g(f·d) [m/s]."""
+        return velocity_scale * self._cg[mode](self._u(frequencies, thickness))
+
+    def phase_velocity(self, mode: str, frequencies: ArrayLike, thickness: float,
+                       velocity_scale: float = 1.0) -> FloatArray:
+        """c(f) = 2πf / k(f) [m/s] (f > 0)."""
+        f = np.asarray(frequencies, dtype=float)
+        return 2.0 * np.pi * f / self.wavenumber(mode, f, thickness, velocity_scale)
+
+
+_UNIT: dict[Material, UnitCurves] = {}
+
+
+def unit_curves(material: Material, fd_max: float = UNIT_FD_MAX) -> UnitCurves:
+    """The material's `UnitCurves` covering f·d ≤ fd_max, cached (the range doubles until it
+    covers fd_max, so a material is solved once or twice)."""
+    have = _UNIT.get(material)
+    if have is not None and have.fd_max >= fd_max:
+        return have
+    top = UNIT_FD_MAX if have is None else have.fd_max
+    while top < fd_max:
+        top *= 2.0
+    u = np.linspace(0.0, np.sqrt(top), UNIT_NODES + 1)
+    curves = lamb_curves(material, 1.0, u[1:] ** 2)
+    k0 = {"A0": 0.0, "S0": 0.0}
+    cg0 = {"A0": 0.0, "S0": material.plate_velocity}
+    k = {m: CubicSpline(u, np.concatenate([[k0[m]], curves.wavenumber[m]])) for m in MODES}
+    cg = {m: CubicSpline(u, np.concatenate([[cg0[m]], curves.group_velocity[m]]))
+          for m in MODES}
+    _UNIT[material] = UnitCurves(material, float(top), k, cg)
+    return _UNIT[material]

@@ -10,6 +10,7 @@ detector. `SensingPipeline.prepare` lists the signal checks.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -18,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import ConfigError, SignalError
-from ugw_slam.physics.propagation import PropagationModel
+from ugw_slam.physics.propagation import PropagationModel, config_params
 from ugw_slam.sensing.detectors import DETECTOR_REGISTRY, FirstEchoDetector
 from ugw_slam.sensing.echo import Correlator, crosstalk_window, envelope
 from ugw_slam.sensing.observation import EchoObservation
@@ -57,13 +58,16 @@ class SensingPipeline:
 
     @classmethod
     def from_config(cls, cfg: Config, detector: str | None = None) -> SensingPipeline:
-        """Pipeline for the [material], [plate].thickness, [signal] and [sensing] sections.
+        """Pipeline for the [material], [plate].thickness, [signal], [sensing] and
+        [propagation] sections (cached, the last `PIPELINES_KEPT`).
 
         `detector` overrides `sensing.detector` ("pursuit" or "prominence").
         """
         name = cfg.sensing.detector if detector is None else detector
-        key = (cfg.material, cfg.plate.thickness, cfg.signal, cfg.sensing, name)
-        if key not in _PIPELINES:
+        key = (cfg.material, config_params(cfg), cfg.signal, cfg.sensing, name)
+        if key in _PIPELINES:
+            _PIPELINES.move_to_end(key)
+        else:
             model = PropagationModel.from_config(cfg)
             s = cfg.sensing
             window = crosstalk_window(model.n_samples, model.sampling_rate,
@@ -72,6 +76,7 @@ class SensingPipeline:
             correlator = _correlator(cfg, model, blank)
             _PIPELINES[key] = cls(model, correlator, window,
                                   make_detector(name, cfg, correlator), s.no_echo_sigma)
+            _trim(_PIPELINES)
         return _PIPELINES[key]
 
     @property
@@ -155,17 +160,28 @@ def make_detector(name: str, cfg: Config, correlator: Correlator) -> FirstEchoDe
 
 #: the registered detector names (pursuit, prominence)
 DETECTORS = DETECTOR_REGISTRY.names()
-_PIPELINES: dict[tuple, SensingPipeline] = {}
-_CORRELATORS: dict[tuple, Correlator] = {}
+#: pipelines (and correlators) kept: a dictionary is megabytes, and a calibration makes a
+#: new one per recording
+PIPELINES_KEPT = 8
+_PIPELINES: OrderedDict[tuple, SensingPipeline] = OrderedDict()
+_CORRELATORS: OrderedDict[tuple, Correlator] = OrderedDict()
+
+
+def _trim(cache: OrderedDict) -> None:
+    while len(cache) > PIPELINES_KEPT:
+        cache.popitem(last=False)
 
 
 def _correlator(cfg: Config, model: PropagationModel, blank: int) -> Correlator:
     s = cfg.sensing
-    key = (cfg.material, cfg.plate.thickness, cfg.signal, s.a0_weight, s.s0_weight,
+    key = (cfg.material, config_params(cfg), cfg.signal, s.a0_weight, s.s0_weight,
            s.r_max, s.r_step, s.r_oversample, blank)
-    if key not in _CORRELATORS:
+    if key in _CORRELATORS:
+        _CORRELATORS.move_to_end(key)
+    else:
         r = r_grid_from_config(cfg)
         _CORRELATORS[key] = Correlator(r, model.dictionary(r), blank)
+        _trim(_CORRELATORS)
     return _CORRELATORS[key]
 
 

@@ -4,8 +4,10 @@ A path is a sequence of true robot poses (x, y, yaw) in the world frame, which p
 tracker's frame (docs/dataset-format.md); the sensor sits at pose ∘ sensor_offset.
 Per pose the file gets:
 - z(t) from `PulseEchoSimulator` at the true sensor position (SNR, S0, second-order echoes,
-  crosstalk, outliers and the model mismatch simulation.velocity_scale; the file's velocity
-  attributes are the nominal material's, so a mismatch stays a mismatch when processed);
+  crosstalk, outliers and the model mismatch of the [simulation] truth keys velocity_scale,
+  thickness, transducer_center_shift, transducer_bandwidth, attenuation_db_per_m; the
+  file's velocity and thickness attributes are the nominal material's and plate.thickness,
+  so a mismatch stays a mismatch when processed, and the description names it);
 - a tracker pose: the true pose plus N(0, simulation.tracker_position_noise²) per axis and
   N(0, simulation.tracker_yaw_noise_deg²) in yaw, or a NaN row with probability
   simulation.tracker_dropout_rate;
@@ -161,6 +163,20 @@ def _tracker(poses: FloatArray, config: Config, rng: np.random.Generator) -> Flo
     return out
 
 
+def _truth(config: Config) -> str:
+    """The description's words for a true propagation other than the stated plate's
+    ('' when only the velocity scale differs, as before these keys existed)."""
+    s, words = config.simulation, []
+    if s.thickness is not None:
+        words.append(f"true thickness {1e3 * s.thickness:g} mm")
+    if s.transducer_bandwidth is not None or s.transducer_center_shift != 0.0:
+        bw = "flat" if s.transducer_bandwidth is None else f"{s.transducer_bandwidth:g}"
+        words.append(f"transducer shift {s.transducer_center_shift:g}, bandwidth {bw}")
+    if s.attenuation_db_per_m:
+        words.append(f"attenuation {s.attenuation_db_per_m:g} dB/m")
+    return "".join(", " + w for w in words)
+
+
 def simulate_dataset(config: Config, out: str | Path, *, path: str = "lawnmower",
                      margin: float = 0.2, spacing: float = 0.15, step: float | None = None,
                      explore_result: str | Path | None = None,
@@ -212,7 +228,8 @@ def simulate_dataset(config: Config, out: str | Path, *, path: str = "lawnmower"
         description=(f"ugw simulate-dataset --path {path}: plate corners "
                      f"{np.round(plate.corners, 4).tolist()} m, "
                      f"SNR {config.simulation.snr_db:g} dB, velocity scale "
-                     f"{config.simulation.velocity_scale:g}, seed {config.seed}"),
+                     f"{config.simulation.velocity_scale:g}{_truth(config)}, "
+                     f"seed {config.seed}"),
         longitudinal_velocity=mat.longitudinal_velocity,
         transverse_velocity=mat.transverse_velocity)
     simulator = PulseEchoSimulator.from_config(config, plate)

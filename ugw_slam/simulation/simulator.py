@@ -3,8 +3,9 @@
 The plate is any convex polygon (a rotated, offset rectangle in practice). Echo paths come
 from image sources of the sensor position p, first and second order (`echoes`); every path
 is a reflector at distance r = |p − image|/2 in the true propagation model
-(`ugw_slam.physics.propagation`: A0 + S0 with the true mode weights, optionally a velocity
-scale for model mismatch), summed in the frequency domain with reflection coefficient 1.
+(`ugw_slam.physics.propagation`: A0 + S0 with the true mode weights and, for a model
+mismatch, the [simulation] velocity scale, thickness, transducer response and attenuation),
+summed in the frequency domain with reflection coefficient 1.
 `PulseEchoSimulator.measure` adds the direct crosstalk, white noise at a given SNR and,
 with given probabilities, a spurious or a dropped echo.
 """
@@ -51,8 +52,8 @@ class PulseEchoSimulator:
         self.crosstalk_amplitude = float(crosstalk_amplitude) if crosstalk else 0.0
         # Unit-peak crosstalk waveform: the burst through the transducer's ring-down.
         omega = 2.0 * np.pi * np.fft.rfftfreq(model.n_fft, 1.0 / model.sampling_rate)
-        xt = irfft(rfft(model.excitation, model.n_fft) / (1.0 + 1j * omega * crosstalk_ringdown),
-                   model.n_fft)[: model.n_samples]
+        xt = irfft(rfft(model.excitation, model.n_fft) * model.response(omega / (2.0 * np.pi))
+                   / (1.0 + 1j * omega * crosstalk_ringdown), model.n_fft)[: model.n_samples]
         self._crosstalk = xt / np.abs(xt).max()
         # Peak of a unit-amplitude echo against r, for the SNR and crosstalk references.
         self._peak_r = np.geomspace(0.005, 2.0 * model.n_samples / model.sampling_rate
@@ -146,7 +147,8 @@ class PulseEchoSimulator:
         Every echo path has reflection coefficient 1 (no mode conversion: a straight free
         edge at normal incidence keeps the mode's symmetry). The reference amplitude is the
         peak of the strongest single-path echo, the nearest edge's. Added to the echoes:
-        the direct crosstalk (the burst through a first-order ring-down 1/(1 + iωτ),
+        the direct crosstalk (the burst through the transducer response and a first-order
+        ring-down 1/(1 + iωτ),
         `crosstalk_amplitude` × the reference, from t = 0; the sensing pipeline removes it
         with a smooth window, which is what limits detection below ≈ 13-15 cm); white
         Gaussian noise with std = reference · 10^(−SNR/20); and, with the given
