@@ -90,7 +90,7 @@ SPECIFIC = [
     (["explore", "--plate", "2000x1"], 1, "plate.width: must be <= 1000"),
     (["explore", "--plate", "1.7x1:400"], 1, "plate.angle_deg: must be <= 360"),
     (["explore", "--start", "abc"], 2, "argument --start: 'abc': expected X,Y"),
-    (["explore", "--start", "1,2,3"], 2, "expected X,Y"),
+    (["explore", "--start", "1,2,3,4"], 2, "expected X,Y[,YAW_DEG]"),
     (["explore", "--start", "nan,nan"], 1, "explorer.start_x: must be finite"),
     (["explore", "--start", "5,5"], 1, "the start (5, 5) m is off the plate"),
     (["explore", "--strategy", "bogus"], 2, "argument --strategy: invalid choice"),

@@ -227,7 +227,8 @@ def test_seed_0_reaches_80_percent_within_1_15_m():
     # the 1 × 1 square at the centre is left along the long axis (path of the scripted
     # route: c80 1.06 m measured; the planner of 2026-12-13 needed 1.24 m on this seed)
     config = Config().replace(seed=0, **{"explorer.strategy": "pathgain",
-                                         "explorer.max_distance": 1.15})
+                                         "explorer.max_distance": 1.15,
+                                         "explorer.start_heading_deg": 45.0})  # as traced
     r = run_exploration(config)
     assert r.coverage[-1] >= 0.8 and r.min_edge_distance_m >= 0.05
 

@@ -1,9 +1,10 @@
 """Flags shared by the simulation subcommands (explore, benchmark): the simulated world.
 
-`add_world_arguments` adds --plate, --start, --grid, --robot and --backend (all optional:
-a flag left out keeps the config file's value); `world_overrides` turns the given ones into
-dotted `Config.replace` overrides. Malformed values are usage errors (exit code 2). The
-choices of component flags are the names registered for their role (`registered`).
+`add_world_arguments` adds --plate, --start (with an optional heading), --heading, --grid,
+--robot and --backend (all optional: a flag left out keeps the config file's value);
+`world_overrides` turns the given ones into dotted `Config.replace` overrides. Malformed
+values are usage errors (exit code 2). The choices of component flags are the names
+registered for their role (`registered`).
 """
 
 from __future__ import annotations
@@ -40,17 +41,18 @@ def plate_spec(text: str) -> tuple[float, float, float, float, float]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def point_spec(text: str) -> tuple[float, float]:
-    """argparse type of --start: 'X,Y' in metres."""
+def start_spec(text: str) -> tuple[float, ...]:
+    """argparse type of --start: 'X,Y' or 'X,Y,YAW_DEG' (metres, degrees; plate frame)."""
     parts = text.split(",")
     try:
-        if len(parts) != 2:
+        if len(parts) not in (2, 3):
             raise ValueError
-        x, y = (float(p) for p in parts)
+        values = tuple(float(p) for p in parts)
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: expected X,Y in metres, e.g. 0.2,0.2") from None
-    return x, y
+            f"{text!r}: expected X,Y[,YAW_DEG] in metres and degrees, e.g. 0.2,0.2 or "
+            "0.2,0.2,45") from None
+    return values
 
 
 def add_world_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,12 +60,13 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--plate", type=plate_spec, metavar="WxH[:ANGLE[:X0,Y0]]",
                    help="plate size [m], rotation [deg] and bottom-left corner in the world "
                         "[m] (default 1.7x1.0:0:0,0)")
-    g.add_argument("--start", type=point_spec, metavar="X,Y",
+    g.add_argument("--start", type=start_spec, metavar="X,Y[,YAW_DEG]",
                    help="sensor start in the plate frame, metres from the bottom-left corner "
-                        "along its edges (default 0.2,0.2)")
+                        "along its edges, and optionally the heading the robot is set down "
+                        "with, degrees from the bottom edge (default 0.2,0.2; heading drawn "
+                        "from the seed)")
     g.add_argument("--heading", type=float, metavar="DEG",
-                   help="heading the robot is set down with, degrees from the plate's bottom "
-                        "edge (default 45: into the plate from the bottom-left corner)")
+                   help="the heading alone, as the third value of --start")
     g.add_argument("--grid", choices=registered("grid"),
                    help="occupancy grid (ch. 3) or in-plate points grid (ch. 4)")
     g.add_argument("--robot", choices=registered("robot"), help="simulated robot")
@@ -79,7 +82,12 @@ def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out.update(plate_overrides(args.plate))
     if args.start is not None:
         out.update({"explorer.start_x": args.start[0], "explorer.start_y": args.start[1]})
+        if len(args.start) == 3:
+            out["explorer.start_heading_deg"] = args.start[2]
     if args.heading is not None:
+        if args.start is not None and len(args.start) == 3 and args.start[2] != args.heading:
+            raise ConfigError(f"--heading {args.heading:g} contradicts the heading "
+                              f"{args.start[2]:g} of --start; give one")
         out["explorer.start_heading_deg"] = args.heading
     if args.grid is not None:
         out["explorer.grid"] = args.grid

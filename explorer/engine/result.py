@@ -60,6 +60,8 @@ class ExplorationResult:
     slam: dict[str, float] | None = None
     rebuilds: int = 0
     reseeds: int = 0
+    #: the heading the robot was set down with [deg, plate frame]; None when not known
+    start_heading_deg: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The result.json fields of docs/result-format.md ("ugw explore"); SLAM runs add
@@ -67,7 +69,7 @@ class ExplorationResult:
         values, and the estimated and true trajectories."""
         out = {
             "strategy": self.strategy, "grid": self.grid, "backend": self.backend,
-            "seed": self.seed, "robot": self.robot,
+            "seed": self.seed, "robot": self.robot, "start_heading_deg": self.start_heading_deg,
             "plate_true": (self.plate_true.to_json() if self.plate_true is not None
                            else {"corners": None}),
             "plate_estimate": (self.plate_estimate.to_json() if self.plate_estimate is not None
@@ -107,6 +109,7 @@ class GroundTruth(Protocol):
     error_coverage: list[float]
     sensor_xy: list[list[float]]
     min_edge: float
+    start_heading_deg: float
 
 
 def exploration_result(config: Config, log: RunLog, maps: GatedMaps, planner: FrontierPlanner,
@@ -125,4 +128,5 @@ def exploration_result(config: Config, log: RunLog, maps: GatedMaps, planner: Fr
         min_edge_distance_m=float("nan") if truth is None else truth.min_edge,
         stopped_because=log.stopped_because, steps=len(log.distance_m),
         robot=config.robot.kind, replans=planner.replans, echoes_rejected=maps.rejected,
-        unreachable_frontiers=planner.unreachable)
+        unreachable_frontiers=planner.unreachable,
+        start_heading_deg=None if truth is None else truth.start_heading_deg)

@@ -50,10 +50,16 @@ def exploration_grid(config: Config, plate: Plate, start: FloatArray) -> GridSpe
     return spec
 
 
-def start_heading(config: Config) -> float:
-    """The heading [rad, world] the robot is set down with: explorer.start_heading_deg, an
-    input in the plate frame (a user places the robot; the plate is not looked at)."""
-    return float(np.deg2rad(config.explorer.start_heading_deg + config.plate.angle_deg))
+def start_heading_deg(config: Config) -> float:
+    """The heading [deg, plate frame] the robot is set down with: explorer.start_heading_deg,
+    an input (a user places the robot; the plate is not looked at), or, when it is None,
+    uniform in [0, 360) from its own stream of config.seed (the sixth child of the seed's
+    SeedSequence, so the other five streams do not change)."""
+    given = config.explorer.start_heading_deg
+    if given is not None:
+        return float(given)
+    stream = np.random.SeedSequence(config.seed).spawn(6)[5]
+    return float(np.random.default_rng(stream).uniform(0.0, 360.0))
 
 
 class SimulatedWorld:
@@ -63,7 +69,9 @@ class SimulatedWorld:
         self.config = config
         self.plate = true_plate(config)
         self.start = start_position(config)
-        self.robot = make_robot(config.robot, self.start, start_heading(config))
+        self.start_heading_deg = start_heading_deg(config)
+        self.robot = make_robot(config.robot, self.start,
+                                float(np.deg2rad(self.start_heading_deg + config.plate.angle_deg)))
         envelope = SafetyEnvelope.from_config(config, self.robot.sensor_offset)
         envelope.check_plate()
         envelope.check_start(config.explorer.start_x, config.explorer.start_y)

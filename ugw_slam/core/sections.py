@@ -189,8 +189,9 @@ class ExplorerConfig(_Section):
     max_distance: float = _num(30.0, 0.0, 1e4, lo_open=True, doc="hard path-length limit [m]")
     start_x: float = _num(0.2, doc="sensor start in the plate frame [m]")
     start_y: float = _num(0.2, doc="sensor start in the plate frame [m]")
-    start_heading_deg: float = _num(45.0, -360.0, 360.0,
-                                    doc="heading the robot is set down with [deg, plate frame]")
+    start_heading_deg: float | None = _num(None, -360.0, 360.0,
+                                           doc="heading the robot is set down with [deg, "
+                                               "plate frame]; None: drawn from the seed")
     grid_half_extent: float | None = _num(None, 0.0, 50.0, lo_open=True,
                                           doc="grid half side around the start [m]; "
                                               "None: mapping.grid_margin")
