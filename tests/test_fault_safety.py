@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from explorer.engine.explorer import STOP_MAX_DISTANCE
+from explorer.engine.localizers import TrackerLocalizer
 from explorer.engine.safeguard import Safeguard
 from explorer.experiments.benchmark import SAFETY_DISTANCE_M
 from explorer.experiments.stress import FaultRun
@@ -52,6 +53,40 @@ def test_a_reading_off_the_commanded_motion_is_a_jump():
     # a command that reaches its target puts the prediction there
     sg.drove([0.06, 0.01], 0.015)
     np.testing.assert_allclose(sg.predicted, [0.06, 0.01])
+
+
+class Readings:
+    """A tracker that reports the given positions in turn."""
+
+    def __init__(self, positions):
+        self.positions = [np.asarray(q, dtype=float) for q in positions]
+
+    def sensor_xy(self):
+        return self.positions.pop(0)
+
+    def heading(self):
+        return 0.0
+
+
+def test_a_reanchoring_reading_moves_the_belief_but_is_not_mapped():
+    # tag_jump seed 5: three jumps in a row, 3.6 and 3.1 cm apart, re-anchored 7.7 cm off;
+    # the next true readings took the anchor back, but the disk mapped there stayed in the
+    # hull and let the sensor within 10.1 cm of an edge
+    truth = [np.array([0.02 * k, 0.0]) for k in range(1, 9)]
+    jumps = {2: [-0.011, 0.056], 3: [0.024, 0.048], 4: [0.011, 0.076]}
+    sg = Safeguard(np.zeros(2), pose_jump_tolerance=0.04)
+    localizer = TrackerLocalizer(Readings([x + jumps.get(k, 0.0) for k, x in enumerate(truth)]),
+                                 sg, np.zeros(2))
+    fixes = []
+    for k, x in enumerate(truth):
+        sg.drove(x, 0.02)
+        fixes.append(localizer.locate(None, 0.02 * (k + 1)))
+    # the third jump re-anchors; the true readings after it are jumps until the prediction,
+    # driven towards the true targets, is back within the tolerance
+    assert [f.mappable for f in fixes] == [True, True, False, False, False, False, False, True]
+    assert sg.reanchors == 1 and sg.pose_jumps == 4
+    np.testing.assert_allclose(fixes[4].sensor_xy, truth[4] + jumps[4])   # believed, unmapped
+    np.testing.assert_allclose(fixes[7].sensor_xy, truth[7])
 
 
 class LostAfter:

@@ -1,9 +1,9 @@
 """The two localizers: the external tracker (ground truth, the thesis) and a SLAM session.
 
 - `TrackerLocalizer`: the tracker's sensor position (an AR tag gives the yaw with it),
-  checked by the safeguard for LOST readings and jumps; such a position is not mapped, and
-  the belief is then where the drive commands since the last accepted reading put the sensor
-  (`Safeguard.predicted`).
+  checked by the safeguard for LOST readings and jumps; such a position is not mapped (nor
+  one that re-set the anchor), and the belief is then where the drive commands since the
+  last accepted reading put the sensor (`Safeguard.predicted`).
 - `SlamLocalizer`: the odometry increment and the echoes of each measurement go to a
   `SlamSession` (ugw_slam.estimation.session), whose current pose is the belief; the maps
   follow the smoothed trajectory (`SlamSession.follow`).
@@ -59,7 +59,8 @@ class TrackerLocalizer:
     def locate(self, observation: EchoObservation | None, travelled: float) -> Fix:
         tracked = self.safeguard.check_pose(self.tracker.sensor_xy(), travelled)
         self.sensor_xy = tracked if tracked is not None else self.safeguard.predicted
-        return Fix(self.sensor_xy, mappable=tracked is not None)
+        return Fix(self.sensor_xy,
+                   mappable=tracked is not None and not self.safeguard.reanchored)
 
     def heading(self) -> float:
         return float(self.tracker.heading())

@@ -80,7 +80,10 @@ class Safeguard:
       to pass would make every later correct reading look like a jump, so the anchor is
       re-set when REANCHOR_AGREEMENTS consecutive readings agree with each other by the same
       test and move by at least half the travel between them (a frozen tracker, repeating
-      one position, never agrees). `explorer.max_pose_losses` measurements in a row without
+      one position, never agrees); the re-anchoring reading itself is not mapped
+      (`reanchored`): three jumps in a row that agreed re-anchored 7.7 cm off once, and the
+      next readings took the anchor back, but the disk mapped there stayed in the hull
+      (docs/decisions.md). `explorer.max_pose_losses` measurements in a row without
       an accepted pose stop the run ("tracker_lost"). The residuals p_k − (p_j + Σ δ) of the
       accepted readings give the tracker's position spread (`pose_spread`), by which the
       planner widens its safety margin.
@@ -110,6 +113,7 @@ class Safeguard:
     max_rejected_echoes: int = _DEFAULTS.max_rejected_echoes
     consecutive_rejected_echoes: int = 0
     reanchors: int = 0
+    reanchored: bool = False              # the last accepted reading re-set the anchor
     last_signal_error: str = ""
     _echo_rejected: deque[bool] = field(init=False, repr=False)
     _jumped: deque[bool] = field(init=False, repr=False)
@@ -174,7 +178,8 @@ class Safeguard:
         self._agreements = self._agreements + 1 if agrees else 0
         fits = not lost and self._anchor.admits(p, travelled, tol)
         jump = not lost and not fits
-        if jump and self._agreements >= REANCHOR_AGREEMENTS:
+        self.reanchored = jump and self._agreements >= REANCHOR_AGREEMENTS
+        if self.reanchored:
             jump = False
             self.reanchors += 1
         self._jumped.append(jump)
