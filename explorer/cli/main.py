@@ -63,6 +63,19 @@ def version_line() -> str:
     return f"ugw {p['ugw_version'] or 'unknown version'} ({commit})"
 
 
+class VersionAction(argparse.Action):
+    """--version: `version_line` asked only when the flag is given (it runs git)."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help=str(kwargs.get("help", "")))
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        print(version_line())
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ugw",
@@ -71,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "figures into --out.",
     )
     one_line_usage_errors(parser)
-    parser.add_argument("--version", action="version", version=version_line(),
+    parser.add_argument("--version", action=VersionAction,
                         help="print the version and the git commit, then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name, help_text in SUBCOMMANDS:

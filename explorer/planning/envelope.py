@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from explorer.planning.planner import safety_margin
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError
+from ugw_slam.core.geometry import Plate
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,8 @@ class SafetyEnvelope:
 
     def edge_distance(self, xy: ArrayLike) -> np.ndarray:
         """Distance of plate-frame points (N, 2) to the nearest edge (negative outside)."""
-        p = np.atleast_2d(np.asarray(xy, dtype=float))
-        return np.minimum.reduce([p[:, 0], self.width - p[:, 0], p[:, 1], self.height - p[:, 1]])
+        plate = Plate.rectangle(self.width, self.height)
+        return plate.signed_distance(np.atleast_2d(np.asarray(xy, dtype=float)))
 
     def check_start(self, x: float, y: float) -> None:
         """ConfigError when the start (plate frame) is within the margin of an edge."""
