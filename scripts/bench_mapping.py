@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from ugw_slam.core.config import Config  # noqa: E402
 from ugw_slam.core.geometry import Plate, plate_to_world  # noqa: E402
 from ugw_slam.mapping.grid import GridSpec  # noqa: E402
-from ugw_slam.mapping.mapper import PlateMapper  # noqa: E402
+from ugw_slam.mapping.mapper import PlateMapper, first_layout  # noqa: E402
 from ugw_slam.sensing.observation import EchoObservation  # noqa: E402
 
 
@@ -95,7 +95,7 @@ def main() -> None:
     ys = np.arange(0.2, pc.height - 0.2 + 1e-9, 0.15)
     local = np.array([[x, y] for i, y in enumerate(ys) for x in (xs if i % 2 == 0 else xs[::-1])])
     path = plate_to_world(local, np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))
-    spec = GridSpec.around(path[0], cfg.mapping.grid_margin, cfg.mapping.cell_size)
+    spec = first_layout(path[0], cfg.mapping.cell_size)
     obs = observations(cfg, plate, path, args.seed)
     upd, rect = run("occupancy", cfg, spec, path, obs)
     upd_i, rect_i = run("inplate", cfg, spec, path, obs)

@@ -28,8 +28,7 @@ import numpy as np
 
 from ugw_slam.core.config import Config
 from ugw_slam.core.geometry import Plate, parse_plate_spec, plate_to_world
-from ugw_slam.mapping.grid import GridSpec
-from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.mapping.mapper import PlateMapper, first_layout
 from ugw_slam.mapping.rectangle import rectangle_errors
 
 PLATES = ("1.5x2.0:0:0,0", "1.2x0.8:12:0.35,-0.2")
@@ -56,7 +55,7 @@ def run_plate(spec_str: str, cfg: Config, seed: int, grid: str = "occupancy",
     plate = Plate.rectangle(w, h, np.deg2rad(angle), (x0, y0))
     path = plate_to_world(lawnmower(w, h, step=step, lane=lane), np.deg2rad(angle), (x0, y0))
     sim = PulseEchoSimulator.from_config(cfg, plate)
-    spec = GridSpec.around(path[0], cfg.mapping.grid_margin, cfg.mapping.cell_size)
+    spec = first_layout(path[0], cfg.mapping.cell_size)
     mapper = PlateMapper(cfg, spec, grid)
     rng = np.random.default_rng(seed)
     records = np.stack([sim.measure(p, rng) for p in path])

@@ -19,7 +19,7 @@ from explorer.sim.world import STOP_OFF_PLATE
 from ugw_slam.core.config import Config
 
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
-         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
+         "explorer.start_y": 0.3}
 
 
 # -- the two stress runs that left the plate ------------------------------------------------

@@ -29,7 +29,7 @@ from ugw_slam.core.errors import ConfigError, HardwareError
 from ugw_slam.sensing.observation import EchoObservation
 
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
-         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
+         "explorer.start_y": 0.3}
 N = 1000
 #: 10 % over 1000 seeded draws: binomial std 0.95 %, the tolerance is > 3 std
 RATE, RATE_TOL = 0.1, 0.03

@@ -172,11 +172,8 @@ def test_sigint_to_the_command_keeps_the_recording(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     path = run_dir / "dataset.h5"
     # a plate large enough that the run is still going when the signal comes, under load too
-    config = tmp_path / "large.toml"
-    config.write_text("[explorer]\ngrid_half_extent = 3.0\n")
     proc = subprocess.Popen([sys.executable, "-m", "explorer.cli.main", "live", "--no-figures",
-                             "--plate", "2.6x1.6", "--config", str(config),
-                             "--out", str(run_dir)], stdout=subprocess.PIPE,
+                             "--plate", "2.6x1.6", "--out", str(run_dir)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     try:
         deadline = time.monotonic() + 120

@@ -12,7 +12,7 @@ from ugw_slam.sensing.observation import EchoObservation
 
 #: a small plate and grid so that a whole exploration takes a couple of seconds
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
-         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8}
+         "explorer.start_y": 0.3}
 
 
 @pytest.fixture(scope="module")
@@ -90,9 +90,16 @@ def test_contradicting_echo_is_gated():
 def test_bad_configurations_are_clear_errors():
     with pytest.raises(ConfigError, match="backend.kind"):
         run_exploration(Config().replace(**SMALL, **{"backend.kind": "tracker"}))
-    with pytest.raises(ConfigError, match="explorer.grid_half_extent"):
-        run_exploration(Config().replace(**{**SMALL, "mapping.grid_margin": 0.3}))
     with pytest.raises(ConfigError, match="explorer.start"):
         run_exploration(Config().replace(**{**SMALL, "explorer.start_x": 1.5}))
     with pytest.raises(ConfigError, match="explorer.strategy"):
         run_exploration(Config().replace(**SMALL, **{"explorer.strategy": "greedy"}))
+
+
+def test_a_retired_grid_key_says_the_grids_grow(tmp_path):
+    for section, key in (("explorer", "grid_half_extent"), ("mapping", "grid_margin")):
+        path = tmp_path / f"{key}.toml"
+        path.write_text(f"[{section}]\n{key} = 3.0\n", encoding="utf-8")
+        with pytest.raises(ConfigError, match=rf"{path.name}: {section}\.{key}: no longer a "
+                                              r"key \(the grids grow"):
+            Config.from_toml(path)

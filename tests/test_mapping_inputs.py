@@ -29,7 +29,7 @@ def obs(**kw: object) -> EchoObservation:
 
 
 @pytest.mark.parametrize("xy, err, match", [
-    ((5.0, 0.0), GeometryError, "outside the grid"),
+    ((50.0, 0.0), GeometryError, "the maps would grow past 40 m"),
     ((np.nan, 0.0), GeometryError, "NaN"),
     ((0.0, 0.0, 0.0), GeometryError, r"shape \(2,\)"),
     ([[0.0, 0.0]], GeometryError, r"shape \(2,\)"),
@@ -58,7 +58,7 @@ def test_errors_are_value_errors_and_ugw_errors(mapper: PlateMapper) -> None:
     with pytest.raises(ValueError):
         mapper.update((0.0, 0.0), obs(first_echo=-1.0))
     with pytest.raises(UgwError):
-        mapper.update((9.0, 9.0), GOOD)
+        mapper.update((90.0, 9.0), GOOD)   # the maps cannot grow to it
     with pytest.raises(SignalError, match="EchoObservation"):
         mapper.update((0.0, 0.0), object())  # type: ignore[arg-type]
 
@@ -72,7 +72,7 @@ def test_rebuild_checks_shapes_then_replays(mapper: PlateMapper) -> None:
     with pytest.raises(GeometryError, match="2 positions but 1"):
         mapper.rebuild(np.zeros((2, 2)), [GOOD])
     with pytest.raises(GeometryError, match="measurement 1"):
-        mapper.rebuild(np.array([[0.0, 0.0], [3.0, 0.0]]), [GOOD, GOOD])
+        mapper.rebuild(np.array([[0.0, 0.0], [60.0, 0.0]]), [GOOD, GOOD])
     plate = Plate.rectangle(1.0, 0.8, 0.1, (-0.5, -0.4))
     pts = lawnmower_world(1.0, 0.8, np.rad2deg(0.1), (-0.5, -0.4), step=0.15, lane=0.2)
     rng = np.random.default_rng(0)

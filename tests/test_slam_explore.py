@@ -17,7 +17,7 @@ from ugw_slam.sensing.observation import EchoObservation
 
 #: a small plate so that a whole exploration takes a few seconds (as in test_loop.py)
 SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
-         "explorer.start_y": 0.3, "mapping.grid_margin": 0.8, "seed": 2}
+         "explorer.start_y": 0.3, "seed": 2}
 
 
 def test_odometry_drift_grows_with_distance():

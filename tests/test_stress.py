@@ -13,7 +13,7 @@ from ugw_slam.core.errors import ConfigError
 
 #: a small plate, a short run: one exploration takes well under a second
 TINY = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
-        "explorer.start_y": 0.3, "mapping.grid_margin": 0.8, "explorer.max_distance": 0.6}
+        "explorer.start_y": 0.3, "explorer.max_distance": 0.6}
 ROW_KEYS = {"scenario", "strength", "strategy", "runs", "crashes", "margin_violations",
             "min_edge_distance_m", "coverage", "error_coverage", "ended"}
 
@@ -73,7 +73,7 @@ def test_a_crash_inside_a_run_is_counted_not_raised(monkeypatch, tmp_path):
 
 def test_cli_writes_valid_rows_for_two_tiny_runs(tmp_path, capsys):
     (tmp_path / "tiny.toml").write_text(
-        "[mapping]\ngrid_margin = 0.8\n[explorer]\nmax_distance = 0.6\n", encoding="utf-8")
+        "[explorer]\nmax_distance = 0.6\n", encoding="utf-8")
     out = tmp_path / "out"
     code = main(["stress", "--runs", "2", "--scenarios", "none,outlier_long:0.2,daq_nan",
                  "--workers", "1", "--no-progress", "--plate", "0.8x0.6", "--start", "0.3,0.3",

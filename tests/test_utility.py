@@ -13,7 +13,7 @@ from explorer.planning.utility import (
 )
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.grid import GridSpec, regrid
 
 
 def test_entropy_limits():
@@ -29,11 +29,17 @@ def test_disk_gain_matches_brute_force_and_area():
     pts = np.array([[0.505, 0.605], [0.015, 0.015], [1.455, 1.155], [0.755, 0.305]])
     radii = np.array([0.2, 0.3, 0.55, 0.0])
     gain = information_gain(prob, spec, pts, radii)
-    x, y = spec.centers()
-    e = cell_entropy(prob)
+    # brute force on the grid grown by 0.6 m on every side: cells beyond it are unknown
+    big = GridSpec((-0.6, -0.6), 0.01, (240, 270))
+    x, y = big.centers()
+    e = cell_entropy(regrid(prob, spec, big, 0.5))
     brute = [e[np.hypot(x - p[0], y - p[1]) <= r + 1e-9].sum()
              for p, r in zip(pts, radii, strict=True)]
     np.testing.assert_allclose(gain, brute, rtol=1e-12)
+    # the disks at the corners reach past the grid: 1 bit for each cell beyond it
+    inside = [cell_entropy(prob)[np.hypot(*(np.stack(spec.centers()) - p[:, None, None]))
+                                 <= r + 1e-9].sum() for p, r in zip(pts, radii, strict=True)]
+    assert gain[1] - inside[1] > 2000 and gain[0] == pytest.approx(inside[0], rel=1e-12)
     # an all-unknown grid gives 1 bit per cell: the disk area in cells, ≈ π r²
     flat = information_gain(np.full(spec.shape, 0.5), spec, pts[:1], [0.2])
     assert flat[0] == pytest.approx(np.pi * 20**2, rel=0.01)

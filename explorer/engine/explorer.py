@@ -121,6 +121,7 @@ class Explorer:
                                else float(obs.first_echo))
         self.log.sensor_xy.append([float(xy[0]), float(xy[1])])
         st = self.state
+        st.spec, st.set_aside = self.maps.spec, self.planner.set_aside.cells   # maybe grown
         st.step, st.distance = len(self.log.distance_m), self.travelled
         st.trajectory = self.log.sensor_xy
         if self.observer is not None:

@@ -20,7 +20,7 @@ from explorer.engine.parts import Fix
 from explorer.engine.safeguard import Safeguard
 from ugw_slam.estimation.base import heard_echoes
 from ugw_slam.estimation.session import SlamSession
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import PlateMapper
 from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
@@ -74,13 +74,13 @@ class TrackerLocalizer:
 
 class SlamLocalizer:
     """Poses of a SLAM session fed by wheel odometry and the echoes (`further`: the second
-    echo too); the belief leaves the grid → stop."""
+    echo too); a belief the maps could not grow to hold (`PlateMapper.within_reach`) → stop."""
 
-    def __init__(self, session: SlamSession, odometry: Odometry, spec: GridSpec,
+    def __init__(self, session: SlamSession, odometry: Odometry, mapper: PlateMapper,
                  further: bool) -> None:
         self.session = session
         self.odometry = odometry
-        self.spec = spec
+        self.mapper = mapper
         self.further = further
         self.pose = session.current_pose()
         self.sensor_xy = session.sensor_xy(self.pose)
@@ -91,7 +91,7 @@ class SlamLocalizer:
         pose = self.session.add(self.odometry.increment(),
                                 heard_echoes(observation, self.further))
         self._believe(pose)
-        if not self.spec.contains(self.sensor_xy[None, :])[0]:
+        if not (np.all(np.isfinite(self.sensor_xy)) and self.mapper.within_reach(self.sensor_xy)):
             return Fix(self.sensor_xy, stop=STOP_OFF_GRID)
         return Fix(self.sensor_xy, pose_index=self.session.index)
 

@@ -29,6 +29,7 @@ from explorer.engine.explorer import LoopState  # noqa: E402
 from explorer.planning.frontiers import extract_frontiers  # noqa: E402
 from ugw_slam.core.config import Config  # noqa: E402
 from ugw_slam.core.geometry import Plate  # noqa: E402
+from ugw_slam.mapping.grid import block  # noqa: E402
 
 FloatArray = NDArray[np.float64]
 
@@ -86,7 +87,7 @@ class FrameRecorder:
         self.estimated_path = estimated_path
         self.every = 1
         self.frames: list[Frame] = []
-        self._window: tuple[slice, slice, tuple[float, float, float, float]] | None = None
+        self._window: tuple[float, float, float, float] | None = None
 
     @classmethod
     def for_run(cls, config: Config, max_frames: int = 20) -> FrameRecorder:
@@ -94,25 +95,27 @@ class FrameRecorder:
         return cls(config.explorer.rho, max_frames, label=run_label(config),
                    estimated_path=config.backend.kind != "ground-truth")
 
-    def _crop(self, state: LoopState) -> tuple[slice, slice, tuple[float, float, float, float]]:
-        if self._window is None:
-            spec = state.spec
-            if state.plate_true is None:   # no true plate (the lab): the whole grid
-                x0, y0 = spec.origin
-                x1 = x0 + spec.shape[1] * spec.cell
-                y1 = y0 + spec.shape[0] * spec.cell
-            else:
-                x0, y0, x1, y1 = state.plate_true.bounds
-            m = self.view_margin
-            ny, nx = spec.shape
-            c0 = max(int((x0 - m - spec.origin[0]) // spec.cell), 0)
-            c1 = min(int((x1 + m - spec.origin[0]) // spec.cell) + 1, nx)
-            r0 = max(int((y0 - m - spec.origin[1]) // spec.cell), 0)
-            r1 = min(int((y1 + m - spec.origin[1]) // spec.cell) + 1, ny)
-            ext = (spec.origin[0] + c0 * spec.cell, spec.origin[0] + c1 * spec.cell,
-                   spec.origin[1] + r0 * spec.cell, spec.origin[1] + r1 * spec.cell)
-            self._window = (slice(r0, r1), slice(c0, c1), ext)
-        return self._window
+    def _crop(self, state: LoopState) -> tuple[tuple[int, int], tuple[int, int],
+                                               tuple[float, float, float, float]]:
+        """Rows, columns (of the grid now, maybe past its border) and extent of the view: the
+        true plate and `view_margin` around it, fixed in the world for the whole run; with
+        no true plate (the lab), the whole grid as it is now."""
+        spec = state.spec
+        if state.plate_true is None:
+            x0, x1, y0, y1 = spec.extent
+        else:
+            if self._window is None:
+                bx0, by0, bx1, by1 = state.plate_true.bounds
+                m = self.view_margin
+                self._window = (bx0 - m, bx1 + m, by0 - m, by1 + m)
+            x0, x1, y0, y1 = self._window
+        c0 = int(np.floor((x0 - spec.origin[0]) / spec.cell + 1e-9))
+        c1 = int(np.ceil((x1 - spec.origin[0]) / spec.cell - 1e-9))
+        r0 = int(np.floor((y0 - spec.origin[1]) / spec.cell + 1e-9))
+        r1 = int(np.ceil((y1 - spec.origin[1]) / spec.cell - 1e-9))
+        ext = (spec.origin[0] + c0 * spec.cell, spec.origin[0] + c1 * spec.cell,
+               spec.origin[1] + r0 * spec.cell, spec.origin[1] + r1 * spec.cell)
+        return (r0, r1), (c0, c1), ext
 
     def capture(self, state: LoopState) -> Frame:
         """A frame of the current state (frontiers recomputed from the grids)."""
@@ -125,7 +128,8 @@ class FrameRecorder:
         believed = (np.array(mapper.positions, dtype=float).reshape(-1, 2)
                     if self.estimated_path else None)
         return Frame(state.step, state.distance, state.coverage,
-                     mapper.probability[rows, cols].astype(np.float32), ext, state.plate_true,
+                     block(mapper.probability.astype(np.float32), rows, cols, 0.5), ext,
+                     state.plate_true,
                      state.plate_estimate, fr.xy, valid,
                      None if state.goal is None else np.array(state.goal),
                      np.array(state.trajectory, dtype=float).reshape(-1, 2), believed,
@@ -167,8 +171,10 @@ class _Artists:
     """The artists of one snapshot, made once on `ax` and updated per frame (the GIF redraws
     only these). The true plate is wide and black under the dashed red estimate."""
 
-    def __init__(self, ax: Axes, first: Frame) -> None:
+    def __init__(self, ax: Axes, first: Frame,
+                 view: tuple[float, float, float, float] | None = None) -> None:
         self.ax = ax
+        view = first.extent if view is None else view
         self.image = ax.imshow(first.probability, origin="lower", extent=first.extent,
                                cmap="gray_r", vmin=0.0, vmax=1.0, interpolation="nearest")
         known = first.plate_true is not None
@@ -191,14 +197,15 @@ class _Artists:
         self.goal = line("o", "goal", color="gold", mec="black", ms=8, zorder=8)
         self.lines = [self.plate_true, self.estimate, self.invalid, self.valid, self.path,
                       self.path_estimate, self.sensor, self.goal]
-        ax.set_xlim(first.extent[:2])
-        ax.set_ylim(first.extent[2:])
+        ax.set_xlim(view[:2])
+        ax.set_ylim(view[2:])
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
 
     def update(self, f: Frame) -> None:
         self.image.set_data(f.probability)
+        self.image.set_extent(f.extent)
         self.plate_true.set_data(*_outline(f.plate_true))
         self.estimate.set_data(*_outline(f.plate_estimate))
         v = f.frontier_valid
@@ -243,14 +250,16 @@ def _figure(frames: list[Frame], dpi: float) -> tuple[Figure, _Artists]:
     """The figure of frames[0]: the plate view at its aspect ratio, a colorbar as tall, and
     right of it the legend of every line that holds data in any of `frames` (a fixed
     layout, so the GIF lays it out once)."""
-    width, height, w, h = _layout(frames[0].extent)
+    ext = np.array([f.extent for f in frames])   # the lab's view grows with its grid
+    view = (ext[:, 0].min(), ext[:, 1].max(), ext[:, 2].min(), ext[:, 3].max())
+    width, height, w, h = _layout(view)
     fig = Figure(figsize=(width, height), dpi=dpi)
     FigureCanvasAgg(fig)
     left, bottom = MARGIN[0] / width, MARGIN[1] / height
     ax = fig.add_axes((left, bottom, w / width, h / height))
     cax = fig.add_axes(((MARGIN[0] + w + 0.15) / width, bottom, (BAR[0] - 0.15) / width,
                         h / height))
-    artists = _Artists(ax, frames[0])
+    artists = _Artists(ax, frames[0], view)
     shown: dict[Line2D, None] = {}
     for f in frames[::-1]:   # ends on frames[0]
         artists.update(f)

@@ -49,6 +49,7 @@ from ugw_slam.core.geometry import Plate, sensor_position
 from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import first_layout
 from ugw_slam.sensing.pipeline import SensingPipeline
 
 FloatArray = NDArray[np.float64]
@@ -96,12 +97,11 @@ class LiveResult:
 
 
 def _lab_bounds(config: Config, start_xy: FloatArray) -> tuple[GridSpec, Plate]:
-    """The lab grid around the tracked start, and the square inside it the sensor must stay
-    on (3 cells from the grid's border)."""
-    half = config.explorer.grid_half_extent or config.mapping.grid_margin
-    spec = GridSpec.around(start_xy, half, config.mapping.cell_size)
-    side = 2 * (half - 3 * config.mapping.cell_size)
-    return spec, Plate.rectangle(side, side, 0.0, tuple(start_xy - side / 2))
+    """The maps' first layout around the tracked start (they grow from it), and the lab's
+    workspace: the square of half side explorer.lab_half_extent the sensor must stay on."""
+    side = 2 * config.explorer.lab_half_extent
+    return (first_layout(start_xy, config.mapping.cell_size),
+            Plate.rectangle(side, side, 0.0, tuple(start_xy - side / 2)))
 
 
 class LiveRun:

@@ -221,7 +221,9 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     centres = np.column_stack([spec.origin[0] + (nodes_j + 0.5) * cell,
                                spec.origin[1] + (nodes_i + 0.5) * cell])
     reachable = np.isfinite(dist)
-    gap = np.where(reachable, np.hypot(*(centres - g).T), np.inf)
+    # rounded, so that a tie goes to the first node (row-major) wherever the grid's origin
+    # lies: a grown grid gives the same path
+    gap = np.where(reachable, np.round(np.hypot(*(centres - g).T), 9), np.inf)
     target = int(np.argmin(gap))
     if target == start_id:
         # a thin safe strip (a sensor held near an edge) has no coarse cell; the fine grid

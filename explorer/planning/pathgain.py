@@ -27,7 +27,7 @@ from explorer.planning.strategies import STRATEGIES, PlanningContext, Strategy, 
 from explorer.planning.utility import argmax_random_tie
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.grid import GridSpec, block
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -56,11 +56,10 @@ def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int 
     if pool < 1:
         raise GeometryError(f"pool: must be >= 1, got {pool}")
     x0, y0, x1, y1 = plate.bounds
-    ny, nx = spec.shape
-    j0 = max(int(np.floor((x0 - spec.origin[0]) / spec.cell)), 0)
-    i0 = max(int(np.floor((y0 - spec.origin[1]) / spec.cell)), 0)
-    j1 = min(int(np.ceil((x1 - spec.origin[0]) / spec.cell)), nx)
-    i1 = min(int(np.ceil((y1 - spec.origin[1]) / spec.cell)), ny)
+    j0 = int(np.floor((x0 - spec.origin[0]) / spec.cell))
+    i0 = int(np.floor((y0 - spec.origin[1]) / spec.cell))
+    j1 = int(np.ceil((x1 - spec.origin[0]) / spec.cell))
+    i1 = int(np.ceil((y1 - spec.origin[1]) / spec.cell))
     if i1 <= i0 or j1 <= j0:
         return GainCells(np.zeros((0, 2)), np.zeros(0))
     # pad the window to whole blocks (padding cells carry no weight)
@@ -70,7 +69,7 @@ def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int 
     xs = spec.origin[0] + (cols + 0.5) * spec.cell
     ys = spec.origin[1] + (rows + 0.5) * spec.cell
     p = np.full((hb * pool, wb * pool), -1.0)
-    p[:i1 - i0, :j1 - j0] = prob[i0:i1, j0:j1]
+    p[:i1 - i0, :j1 - j0] = block(prob, (i0, i1), (j0, j1), 0.5)   # beyond the grid: unknown
     gx, gy = np.meshgrid(xs, ys)
     inside = plate.contains(np.column_stack([gx.ravel(), gy.ravel()])).reshape(p.shape)
     weight = (p >= covered_below * (1.0 - 1e-6)) & (p <= outside_above) & inside

@@ -33,6 +33,7 @@ from explorer.planning.strategies import PlanningContext, Strategy
 from ugw_slam.core.config import Config, ExplorerConfig
 from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.gated import GatedMaps
+from ugw_slam.mapping.grid import GridSpec, regrid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -81,11 +82,20 @@ def planning_context(maps: GatedMaps, candidates: FloatArray, sensor_xy: FloatAr
 
 class SetAside:
     """Frontier cells set aside as unreachable, with the distance from each to the sensor's
-    safe component when it was set aside (for `FrontierPlanner.readmit`)."""
+    safe component when it was set aside (for `FrontierPlanner.readmit`), on the maps'
+    layout (`follow` moves them onto a grown one)."""
 
-    def __init__(self, shape: tuple[int, int]) -> None:
-        self.cells = np.zeros(shape, dtype=bool)
-        self.gap = np.full(shape, np.inf)
+    def __init__(self, spec: GridSpec) -> None:
+        self.spec = spec
+        self.cells = np.zeros(spec.shape, dtype=bool)
+        self.gap = np.full(spec.shape, np.inf)
+
+    def follow(self, spec: GridSpec) -> None:
+        """Move onto `spec` when the maps' grids have grown to it."""
+        if spec != self.spec:
+            self.cells = regrid(self.cells, self.spec, spec, False)
+            self.gap = regrid(self.gap, self.spec, spec, np.inf)
+            self.spec = spec
 
     def mark(self, rows: NDArray[np.intp], cols: NDArray[np.intp], gap: FloatArray) -> None:
         self.cells[rows, cols] = True
@@ -102,8 +112,7 @@ class FrontierPlanner:
         self.ex = explorer
         self.base_margin = self.margin = margin
         self.rng = rng
-        self.spec = maps.spec
-        self.set_aside = SetAside(self.spec.shape)
+        self._set_aside = SetAside(maps.spec)
         self.replans = 0
         self.unreachable = 0
         self.frontiers: Frontiers | None = None
@@ -111,6 +120,17 @@ class FrontierPlanner:
         self._safe: tuple[tuple[int, float], BoolArray] | None = None
         self._rejoined: tuple[object, tuple[int, int], BoolArray, FloatArray | None] | None = None
         self._reach: tuple[BoolArray, FloatArray, ReachMap] | None = None
+
+    @property
+    def spec(self) -> GridSpec:
+        """The maps' layout now (it grows with the mapped area)."""
+        return self.maps.spec
+
+    @property
+    def set_aside(self) -> SetAside:
+        """The set-aside frontier cells, on the maps' layout now."""
+        self._set_aside.follow(self.maps.spec)
+        return self._set_aside
 
     # -- the safe region ------------------------------------------------------------------
     def widen(self, spread: float) -> None:

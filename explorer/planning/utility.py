@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate, as_points
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.grid import GridSpec, block
 
 FloatArray = NDArray[np.float64]
 _EPS = 1e-12
@@ -60,11 +60,10 @@ def information_gain(probability: ArrayLike, spec: GridSpec, points: ArrayLike,
     ci, cj = spec.index(pts)
     r_cells = rad / spec.cell
     reach = np.ceil(r_cells).astype(np.intp)
-    ny, nx = spec.shape
-    # only the window spanned by all disks is needed
-    r0, r1 = max(int((ci - reach).min()), 0), min(int((ci + reach).max()) + 1, ny)
-    c0, c1 = max(int((cj - reach).min()), 0), min(int((cj + reach).max()) + 1, nx)
-    ent = cell_entropy(prob[r0:r1, c0:c1])
+    # only the window spanned by all disks is needed; beyond the grid the cells are unknown
+    r0, r1 = int((ci - reach).min()), int((ci + reach).max()) + 1
+    c0, c1 = int((cj - reach).min()), int((cj + reach).max()) + 1
+    ent = cell_entropy(block(prob, (r0, r1), (c0, c1), 0.5))
     wy, wx = ent.shape
     csum = np.zeros((wy, wx + 1))
     np.cumsum(ent, axis=1, out=csum[:, 1:])

@@ -94,7 +94,7 @@ def build(config: Config, *, observer: Callable[[LoopState], None] | None = None
     else:
         odometry = SimulatedOdometry(world)
         session = SlamSession(slam_config(config, world), world.robot.pose, maps)
-        localizer = SlamLocalizer(session, odometry, world.spec, config.backend.further_echoes)
+        localizer = SlamLocalizer(session, odometry, maps.mapper, config.backend.further_echoes)
         mover = SimulatedMover(world, localizer, odometry)
     if strategy is None:
         prior = world.prior_map() if config.explorer.strategy == "prior" else None

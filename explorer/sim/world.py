@@ -19,9 +19,9 @@ from explorer.engine.parts import RunStopped
 from explorer.planning.envelope import SafetyEnvelope
 from explorer.sim.robot import SimulatedTracker, WheelOdometry, make_robot
 from ugw_slam.core.config import Config
-from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.geometry import Plate, plate_to_world, rotation
 from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import first_layout
 from ugw_slam.sensing.observation import EchoObservation
 from ugw_slam.simulation.dataset import true_plate
 from ugw_slam.simulation.simulator import PulseEchoSimulator
@@ -36,18 +36,6 @@ def start_position(config: Config) -> FloatArray:
     p = config.plate
     return plate_to_world([[config.explorer.start_x, config.explorer.start_y]],
                           np.deg2rad(p.angle_deg), (p.x0, p.y0))[0]
-
-
-def exploration_grid(config: Config, plate: Plate, start: FloatArray) -> GridSpec:
-    """Grid around the start (GridSpec.around); ConfigError if the plate does not fit."""
-    half = config.explorer.grid_half_extent or config.mapping.grid_margin
-    spec = GridSpec.around(start, half, config.mapping.cell_size)
-    needed = float(np.abs(plate.corners - start).max()) + 2 * config.mapping.cell_size
-    if needed > half:
-        raise ConfigError(f"explorer.grid_half_extent: the plate reaches {needed:.2f} m from "
-                          f"the start but the grid half side is {half:.2f} m; set "
-                          f"explorer.grid_half_extent >= {np.ceil(needed * 10) / 10:.1f}")
-    return spec
 
 
 def start_heading_deg(config: Config) -> float:
@@ -75,14 +63,12 @@ class SimulatedWorld:
         envelope = SafetyEnvelope.from_config(config, self.robot.sensor_offset)
         envelope.check_plate()
         envelope.check_start(config.explorer.start_x, config.explorer.start_y)
-        self.spec = exploration_grid(config, self.plate, self.start)
+        self.spec = first_layout(self.start, config.mapping.cell_size)   # the maps grow
         seeds = np.random.SeedSequence(config.seed).spawn(5)
         self.sim_rng, self.robot_rng, self.pose_rng, self.plan_rng, self.odo_rng = (
             np.random.default_rng(s) for s in seeds)
         self.simulator = PulseEchoSimulator.from_config(config, self.plate)
-        x, y = self.spec.centers()
-        inside = self.plate.contains(np.column_stack([x.ravel(), y.ravel()]))
-        self.inside = inside.reshape(self.spec.shape)
+        self._inside: tuple[GridSpec, NDArray[np.bool_]] | None = None
         self.cell_share = self.spec.cell**2 / self.plate.area
         self.min_edge = float(self.plate.signed_distance(self.robot.sensor_xy[None, :])[0])
         self.coverage: list[float] = []
@@ -103,12 +89,20 @@ class SimulatedWorld:
         return self.plate
 
     # -- what the world measures ----------------------------------------------------------
+    def inside(self, spec: GridSpec) -> NDArray[np.bool_]:
+        """The cells of layout `spec` whose centre lies on the true plate (kept per layout)."""
+        if self._inside is None or self._inside[0] != spec:
+            x, y = spec.centers()
+            inside = self.plate.contains(np.column_stack([x.ravel(), y.ravel()]))
+            self._inside = (spec, inside.reshape(spec.shape))
+        return self._inside[1]
+
     def observe(self, state: LoopState) -> None:
         """After a measurement: coverage of the true plate (eq. 3.18) by the cells labelled
         in-plate, error coverage outside it, and the true sensor position; the state gets
         them for the observers that draw it."""
         labelled = state.mapper.in_plate
-        n_in = int(np.count_nonzero(labelled & self.inside))
+        n_in = int(np.count_nonzero(labelled & self.inside(state.mapper.spec)))
         cov = n_in * self.cell_share
         self.coverage.append(float(cov))
         self.error_coverage.append((int(np.count_nonzero(labelled)) - n_in) * self.cell_share)

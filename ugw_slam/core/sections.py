@@ -8,6 +8,7 @@ Each field declares its admissible range or choices in its metadata (`_num`, `_c
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from ugw_slam.core.registry import registered_names
 from ugw_slam.core.validation import _choice, _num, _registered, validate
@@ -17,6 +18,8 @@ class _Section:
     """Validates itself on construction; `section` names it in error messages."""
 
     section = ""
+    #: keys this section no longer has → what to do instead (named in the error)
+    retired: ClassVar[dict[str, str]] = {}
 
     def __post_init__(self) -> None:
         validate(self, self.section, registered_names)
@@ -152,6 +155,8 @@ class MappingConfig(_Section):
     """Beamforming map, grids (ch. 3 and 4) and radius grid."""
 
     section = "mapping"
+    retired = {"grid_margin": "the grids grow with the mapped area; delete the key (the "
+                              "live loop's workspace is explorer.lab_half_extent)"}
 
     cell_size: float = _num(0.01, 0.001, 0.2, doc="grid cell side [m]")
     beta: float = _num(0.2, 0.0, 0.5, hi_open=True, doc="ISM floor β (eq. 3.7)")
@@ -162,7 +167,6 @@ class MappingConfig(_Section):
                                     doc="in-plate threshold of the ch. 4 grid")
     logodds_clamp: float = _num(6.0, 0.0, 50.0, lo_open=True, doc="|log-odds| bound")
     theta_step_deg: float = _num(0.5, 0.01, 10.0, doc="beamforming map angle step [deg]")
-    grid_margin: float = _num(2.2, 0.0, 50.0, doc="grid half-extent around the start [m]")
     r_step: float = _num(0.005, 0.0005, 0.05, doc="beamforming map r step [m]")
     doa_outside: float = _num(0.8, 0.5, 1.0, hi_open=True,
                               doc="ch. 4 DOA model: outside probability far beyond the edge")
@@ -179,6 +183,7 @@ class ExplorerConfig(_Section):
     """Frontier exploration (sections 3.1.3-3.1.7)."""
 
     section = "explorer"
+    retired = {"grid_half_extent": "the grids grow with the mapped area; delete the key"}
 
     strategy: str = _registered("proposed", "strategy", doc="goal selection")
     grid: str = _registered("occupancy", "grid", doc="occupancy (ch. 3) or inplate (ch. 4)")
@@ -192,9 +197,10 @@ class ExplorerConfig(_Section):
     start_heading_deg: float | None = _num(None, -360.0, 360.0,
                                            doc="heading the robot is set down with [deg, "
                                                "plate frame]; None: drawn from the seed")
-    grid_half_extent: float | None = _num(None, 0.0, 50.0, lo_open=True,
-                                          doc="grid half side around the start [m]; "
-                                              "None: mapping.grid_margin")
+    lab_half_extent: float = _num(2.2, 0.1, 20.0,
+                                  doc="half side of the square around the tracked start that "
+                                      "`ugw live` keeps the sensor in [m] (the lab's "
+                                      "workspace; the maps grow regardless)")
     safety_margin: float | None = _num(None, 0.0, 1.0,
                                        doc="least echo-proven edge clearance along a path "
                                            "[m]; None: sensing blind range + 1.5 cm")

@@ -143,7 +143,11 @@ def build_section(cls: type, data: Mapping[str, Any], source: str) -> Any:
     """The dataclass `cls` (a config section with a ``section`` name) from a TOML table;
     an unknown key or a bad value raises ConfigError naming ``source: section.key``."""
     known = {f.name for f in dataclasses.fields(cls)}
+    retired: dict[str, str] = getattr(cls, "retired", {})
     for key in data:
+        if key in retired:
+            section = getattr(cls, "section", cls.__name__)
+            raise ConfigError(f"{source}: {section}.{key}: no longer a key ({retired[key]})")
         if key not in known:
             close = difflib.get_close_matches(key, known, n=3)
             hint = (f"did you mean {' or '.join(close)}?" if close

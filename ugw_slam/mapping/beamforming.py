@@ -113,6 +113,23 @@ class BeamformingMap:
         self._store[:] = 0.0
         self.count = 0
 
+    def cover(self, sensor_xy: ArrayLike, chunk: float = 0.0) -> bool:
+        """Widen the mapped region (R, about the same centre) so that every line within
+        max_range of the sensor lies in it, with `chunk` [m] to spare when it must grow;
+        the votes so far keep their lines. True when it grew."""
+        p = as_points(sensor_xy, "sensor position")[0]
+        need = float(np.hypot(*(p - self.center))) + self.max_range + self.r_step
+        n_half = (self.rho.size - 1) // 2
+        if need <= n_half * self.r_step:
+            return False
+        k = int(np.ceil((need + chunk) / self.r_step)) - n_half
+        store = np.zeros((self.n_theta, self._store.shape[1] + 2 * k), np.float32)
+        store[:, k:k + self._store.shape[1]] = self._store
+        self._store, self._rows = store, list(store)
+        self.rho = (np.arange(2 * (n_half + k) + 1) - (n_half + k)) * self.r_step
+        self._rho0 = float(self.rho[0])
+        return True
+
     # -- eq. 3.4 ---------------------------------------------------------------------
     def resample(self, r_grid: ArrayLike, envelope: ArrayLike) -> NDArray[np.float32]:
         """Envelope on the map's range grid r = 0, Δr, …, max_range (0 outside r_grid)."""

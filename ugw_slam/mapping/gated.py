@@ -41,7 +41,6 @@ class GatedMaps:
 
     def __init__(self, config: Config, spec: GridSpec, grid: str | None = None) -> None:
         self.config = config
-        self.spec = spec
         self.grid = grid if grid is not None else config.explorer.grid
         self.mapper = PlateMapper(config, spec, grid=self.grid)
         self.clearance = ClearanceGrid(spec, tolerance=config.explorer.echo_tolerance)
@@ -52,6 +51,11 @@ class GatedMaps:
         self.stale = False                       # the gate took back an echo the maps hold
         self.version = 0                         # counts changes of the maps
         self._held: list[tuple[FloatArray, EchoObservation, int]] | None = None
+
+    @property
+    def spec(self) -> GridSpec:
+        """The grids' layout now (it grows with the mapped area)."""
+        return self.mapper.spec
 
     # -- feeding ------------------------------------------------------------------------
     def hold(self) -> None:
@@ -101,6 +105,7 @@ class GatedMaps:
         if verdict.mapped != obs.first_echo:
             obs = dataclasses.replace(obs, first_echo=verdict.mapped)
         self.mapper.update(xy, obs)
+        self.clearance.spec = self.mapper.spec   # the layout its mask fills, maybe grown
         self.pose_index.append(pose_index)
         self.gated.append(obs)
         self.stale = self.stale or verdict.retracted > 0
@@ -112,9 +117,11 @@ class GatedMaps:
         """Both maps anew from the stored measurements at `positions` (one per mapper
         observation), replaying the logged gate decisions rather than the gate; the mapper
         gets every echo the replay neither retracted nor took the vote of. False (maps
-        kept) when a position is off the grid: better the old maps than measurements lost."""
+        kept) when the grids could not grow to hold a position (`PlateMapper.within_reach`):
+        better the old maps than measurements lost."""
         at = np.asarray(positions, dtype=float).reshape(-1, 2)
-        if len(at) == 0 or len(at) != len(self.gated) or not np.all(self.spec.contains(at)):
+        if (len(at) == 0 or len(at) != len(self.gated) or not np.all(np.isfinite(at))
+                or not self.mapper.within_reach(at)):
             return False
         self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
         for k, echo, short in self.log:
@@ -127,6 +134,7 @@ class GatedMaps:
                         if k in out and obs.first_echo is not None else obs
                         for k, obs in enumerate(self.gated)]
         self.mapper.rebuild(at, observations)
+        self.clearance.spec = self.mapper.spec
         self.stale = False
         self.version += 1
         return True

@@ -1,4 +1,9 @@
-"""Regular grid layout shared by the occupancy, in-plate and radius grids."""
+"""Regular grid layout shared by the occupancy, in-plate and radius grids, and its growth.
+
+The maps grow as the echoes reveal the plate: `GridSpec.grown` extends a layout to cover a
+box, in whole cells on the same lattice, and `regrid` carries an array over to another
+layout of that lattice (the overlap copied, the rest filled).
+"""
 
 from __future__ import annotations
 
@@ -91,6 +96,39 @@ class GridSpec:
         dy = self.origin[1] + (np.arange(i0, i1) + 0.5) * self.cell - c[1]
         return slice(i0, i1), slice(j0, j1), dx[None, :], dy[:, None]
 
+    def grown(self, box: tuple[float, float, float, float], chunk: float,
+              multiple: int = 2) -> GridSpec | None:
+        """This layout extended, on its own lattice, to cover box (xmin, ymin, xmax, ymax)
+        with at least `chunk` [m] to spare on each side it had to grow, by a `multiple` of
+        cells (blocks of that many cells, such as the path planner's coarse cells, keep
+        their place); None when it covers the box already."""
+        x0, x1, y0, y1 = self.extent
+        bx0, by0, bx1, by1 = box
+        if bx0 >= x0 and by0 >= y0 and bx1 <= x1 and by1 <= y1:
+            return None
+        cell = self.cell
+
+        def cells(short: float) -> int:
+            return multiple * int(np.ceil((short + chunk) / (multiple * cell))) if short > 0 else 0
+
+        left, right = cells(x0 - bx0), cells(bx1 - x1)
+        down, up = cells(y0 - by0), cells(by1 - y1)
+        ny, nx = self.shape
+        return GridSpec((self.origin[0] - left * cell, self.origin[1] - down * cell), cell,
+                        (ny + down + up, nx + left + right))
+
+    def offset_in(self, other: GridSpec) -> tuple[int, int]:
+        """(row, col) of this layout's cell (0, 0) in `other`, a layout of the same lattice."""
+        if not np.isclose(self.cell, other.cell, rtol=1e-12, atol=0.0):
+            raise GeometryError(f"grids of cell {self.cell} and {other.cell} m do not share a "
+                                "lattice")
+        dj = (self.origin[0] - other.origin[0]) / self.cell
+        di = (self.origin[1] - other.origin[1]) / self.cell
+        if abs(dj - round(dj)) > 1e-6 or abs(di - round(di)) > 1e-6:
+            raise GeometryError(f"grid origins {self.origin} and {other.origin} are not a "
+                                "whole number of cells apart")
+        return round(di), round(dj)
+
     def sub(self, rows: slice, cols: slice) -> GridSpec:
         """The layout of the block grid[rows, cols] (unit-step slices within the grid)."""
         i0, i1, _ = rows.indices(self.shape[0])
@@ -99,3 +137,33 @@ class GridSpec:
             raise GeometryError(f"empty sub-grid rows {i0}:{i1}, cols {j0}:{j1}")
         return GridSpec((self.origin[0] + j0 * self.cell, self.origin[1] + i0 * self.cell),
                         self.cell, (i1 - i0, j1 - j0))
+
+
+def regrid(values: NDArray[np.generic], old: GridSpec, new: GridSpec,
+           fill: float | bool) -> NDArray[np.generic]:
+    """`values` laid out on `old`, carried over to `new` (same lattice): the cells both hold
+    are copied, the others set to `fill`."""
+    if values.shape[:2] != old.shape:
+        raise GeometryError(f"regrid: values of shape {values.shape} are not on the grid "
+                            f"{old.shape}")
+    out = np.full(new.shape + values.shape[2:], fill, dtype=values.dtype)
+    di, dj = old.offset_in(new)
+    ny, nx = old.shape
+    r0, r1 = max(di, 0), min(di + ny, new.shape[0])
+    c0, c1 = max(dj, 0), min(dj + nx, new.shape[1])
+    if r0 < r1 and c0 < c1:
+        out[r0:r1, c0:c1] = values[r0 - di:r1 - di, c0 - dj:c1 - dj]
+    return out
+
+
+def block(values: NDArray[np.generic], rows: tuple[int, int], cols: tuple[int, int],
+          fill: float) -> NDArray[np.generic]:
+    """values[r0:r1, c0:c1] for a block that may reach past the grid (negative or too large
+    indices): the cells beyond it hold `fill` (what a grown grid would hold there)."""
+    (r0, r1), (c0, c1) = rows, cols
+    out = np.full((max(r1 - r0, 0), max(c1 - c0, 0)), fill, dtype=values.dtype)
+    ny, nx = values.shape[:2]
+    a0, a1, b0, b1 = max(r0, 0), min(r1, ny), max(c0, 0), min(c1, nx)
+    if a0 < a1 and b0 < b1:
+        out[a0 - r0:a1 - r0, b0 - c0:b1 - c0] = values[a0:a1, b0:b1]
+    return out

@@ -91,6 +91,11 @@ class InPlateGrid(LogOddsGrid):
         idx = np.clip((x + self._half) / self._step, 0.0, len(table) - 1)
         return table[idx.astype(np.intp)]
 
+    def reach(self, d_star: float) -> float:
+        """How far from the sensor an update with first echo d* changes cells: the disk
+        model's d* + 6σ, or the DOA model's d* + doa_reach."""
+        return float(d_star) + max(self._half, self.doa_reach)
+
     def update(self, sensor_xy: ArrayLike, d_star: float,
                edges: tuple[FloatArray, FloatArray] | None = None) -> None:
         """Add the disk model and, given the previous edge estimate (r (4,), θ (4,)), the DOA

@@ -6,7 +6,9 @@ Per measurement (sensor p, observation with envelope e and first echo d*):
   - the grid: occupancy ISM (eqs. 3.7-3.9) or in-plate disk + DOA models (ch. 4, using the
     previous estimate M̂_{t−1} for the direction of arrival);
   - radius grid (section 3.1.6).
-No grid update when the observation reports no echo (first_echo None).
+No grid update when the observation reports no echo (first_echo None). The grids grow
+(`GridSpec.grown`) to hold whatever a measurement touches, and the beamforming map to hold
+every line within the record's range of the sensor: nothing needs the plate's size.
 
 estimate(): the maximiser of eq. 3.5 over L̂, where every sensor position must lie inside,
 and L̂ = F·L with F the support-function mask of the occupancy grid's free cells (eq. 3.11),
@@ -34,6 +36,22 @@ from ugw_slam.mapping.rectangle import RectangleEstimate, estimate_rectangle
 from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
+
+#: room [m] kept between what a measurement touches and the border of the grids
+GRID_PAD = 0.1
+#: the grids grow by at least this much [m] on a side they must grow on (fewer re-layouts)
+GROW_CHUNK = 0.5
+#: the largest side [m] the grids may grow to (a 12 × 3 m plate needs about 13 m); a position
+#: that would need more is not believable
+MAX_GRID_SIDE = 40.0
+
+
+
+def first_layout(start: ArrayLike, cell: float) -> GridSpec:
+    """The maps' first layout: a square of side 2·GROW_CHUNK around the start; the grids grow
+    from it with what the echoes touch, so no plate size is needed."""
+    return GridSpec.around(start, GROW_CHUNK, cell)
+
 
 #: the grids explorer.grid may name; each is built by ``factory(spec, config.mapping)``
 GRID_REGISTRY: Registry[OccupancyGrid | InPlateGrid] = Registry("grid", "explorer.grid")
@@ -111,8 +129,31 @@ class PlateMapper:
         if np.shape(sensor_xy) != (2,):
             raise GeometryError(f"sensor_xy: expected shape (2,), got {np.shape(sensor_xy)}")
         p = as_points(sensor_xy, "sensor_xy")
-        self.spec.index(p)  # GeometryError when the sensor is off the grid
+        if not self.within_reach(p):
+            raise GeometryError(f"sensor_xy ({p[0, 0]:.3f}, {p[0, 1]:.3f}) m: the maps would "
+                                f"grow past {MAX_GRID_SIDE:g} m to hold it")
         return p[0]
+
+    def within_reach(self, points: ArrayLike) -> bool:
+        """Whether the grids could grow to hold `points` with a record's range around each
+        (sides ≤ MAX_GRID_SIDE)."""
+        p = as_points(points, "points")
+        x0, x1, y0, y1 = self.spec.extent
+        reach = self.config.sensing.r_max + GRID_PAD
+        lo = np.minimum(p.min(axis=0) - reach, (x0, y0))
+        hi = np.maximum(p.max(axis=0) + reach, (x1, y1))
+        return bool(np.all(hi - lo <= MAX_GRID_SIDE))
+
+    def _cover(self, p: FloatArray, reach: float) -> None:
+        """Grow the grids to hold the disk (p, reach) with GRID_PAD to spare, and the
+        beamforming map to hold the lines within its range of p."""
+        r = reach + GRID_PAD
+        spec = self.spec.grown((p[0] - r, p[1] - r, p[0] + r, p[1] + r), GROW_CHUNK)
+        if spec is not None:
+            self.grid.regrid(spec)
+            self.radius_grid.regrid(spec)
+            self.spec = spec
+        self.beamforming.cover(p, GROW_CHUNK)
 
     @staticmethod
     def _checked_observation(obs: EchoObservation) -> float | None:
@@ -145,6 +186,7 @@ class PlateMapper:
         if d_star is not None and isinstance(self.grid, InPlateGrid):
             prev = self._doa_estimate()
             edges = None if prev is None else (prev.r, prev.theta)
+        self._cover(p, 0.0 if d_star is None else self.grid.reach(d_star))
         self.beamforming.add(p, obs.r_grid, obs.envelope)
         if d_star is not None:
             if isinstance(self.grid, InPlateGrid):

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import as_points
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.grid import GridSpec, regrid
 
 FloatArray = NDArray[np.float64]
 
@@ -51,6 +51,15 @@ class LogOddsGrid:
     def reset(self) -> None:
         self.logodds[:] = 0.0
         self._box = None
+
+    def regrid(self, spec: GridSpec) -> None:
+        """Move onto `spec` (a grown layout of the same lattice); new cells hold 0.5."""
+        self.logodds = regrid(self.logodds, self.spec, spec, 0.0)
+        if self._box is not None:
+            di, dj = self.spec.offset_in(spec)
+            i0, i1, j0, j1 = self._box
+            self._box = (i0 + di, i1 + di, j0 + dj, j1 + dj)
+        self.spec = spec
 
     @property
     def touched(self) -> tuple[slice, slice] | None:
@@ -112,6 +121,10 @@ class OccupancyGrid(LogOddsGrid):
     def in_plate(self) -> NDArray[np.bool_]:
         """Free (in-plate) cells: occupancy probability below δ (section 3.1.3)."""
         return self.below(self.delta)
+
+    def reach(self, d_star: float) -> float:
+        """How far from the sensor an update with first echo d* changes cells: d*."""
+        return float(d_star)
 
     def update(self, sensor_xy: ArrayLike, d_star: float) -> None:
         """Algorithm 1: add the ISM log-odds (eq. 3.8) to the cells within d* of the sensor."""

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import as_points
-from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.grid import GridSpec, regrid
 
 
 class RadiusGrid:
@@ -24,6 +24,11 @@ class RadiusGrid:
 
     def reset(self) -> None:
         self.values[:] = np.inf
+
+    def regrid(self, spec: GridSpec) -> None:
+        """Move onto `spec` (a grown layout of the same lattice); new cells hold +inf."""
+        self.values = regrid(self.values, self.spec, spec, np.inf)
+        self.spec = spec
 
     def update(self, sensor_xy: ArrayLike, d_star: float) -> None:
         """Lower R to d* in the cells within d* of the sensor (section 3.1.6)."""
