@@ -103,3 +103,26 @@ def test_a_retired_grid_key_says_the_grids_grow(tmp_path):
         with pytest.raises(ConfigError, match=rf"{path.name}: {section}\.{key}: no longer a "
                                               r"key \(the grids grow"):
             Config.from_toml(path)
+
+
+def test_a_measurement_interrupted_inside_the_mapper_leaves_a_rebuildable_log(monkeypatch):
+    # Ctrl-C between the gate's decision and the mapper's update: the log holds one more
+    # decision than the mapper has measurements; the final rebuild must skip it
+    run = build(Config().replace(**SMALL))
+    for _ in range(3):
+        assert run.explorer.measure() == ""
+    maps = run.maps
+    at = np.array(maps.mapper.positions)
+    r = np.linspace(0.005, 2.0, 400)
+    obs = EchoObservation(r, np.zeros_like(r), np.zeros_like(r), 0.3)
+
+    def interrupted(*args: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(maps.mapper, "update", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        maps.add(at[-1], obs)
+    monkeypatch.undo()
+    assert len(maps.log) > len(maps.gated) == 3
+    assert maps.rebuild(at + 0.001)
+    np.testing.assert_allclose(maps.mapper.positions, at + 0.001)

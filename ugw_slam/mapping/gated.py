@@ -125,6 +125,8 @@ class GatedMaps:
             return False
         self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
         for k, echo, short in self.log:
+            if k >= len(at):   # judged, but not mapped yet when the run was interrupted
+                continue
             if echo is None:
                 self.clearance.unvote(k)
             else:
