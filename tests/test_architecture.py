@@ -126,7 +126,7 @@ def _context() -> PlanningContext:
 def test_a_planning_context_holds_no_truth() -> None:
     names = {f.name for f in dataclasses.fields(PlanningContext)}
     assert names == {"candidates", "sensor_xy", "probability", "spec", "plate_estimate",
-                     "heading", "echoes"}
+                     "heading", "echoes", "side_votes"}
 
 
 @pytest.mark.parametrize("name", [n for n in STRATEGIES.names() if n != "prior"])

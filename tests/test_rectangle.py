@@ -11,7 +11,7 @@ from ugw_slam.core.config import Config
 from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
-from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.mapping.mapper import PlateMapper, first_layout
 from ugw_slam.mapping.masks import support_function
 from ugw_slam.mapping.rectangle import estimate_rectangle, rectangle_errors
 from ugw_slam.sensing.observation import EchoObservation
@@ -113,3 +113,20 @@ def test_simulated_short_path_meets_the_accuracy_targets(spec: str) -> None:
     print(rec)
     assert rec["max_corner_error_m"] <= 0.01
     assert rec["angle_error_deg"] <= 0.5
+
+
+def test_a_side_beyond_the_records_range_has_a_small_vote():
+    # the first 1.2 m of a 6 × 1 m plate: the right edge lies past the 2 m records, so its
+    # side of M̂ only bounds the known region and gets the noise floor's vote (measured 0.18)
+    plate = Plate.rectangle(6.0, 1.0)
+    path = np.array([[x, y] for y in (0.3, 0.5, 0.7) for x in np.arange(0.3, 1.21, 0.1)])
+    cfg = Config()
+    mapper = PlateMapper(cfg, first_layout(path[0], cfg.mapping.cell_size))
+    rng = np.random.default_rng(4)
+    for p in path:
+        mapper.update(p, synthetic_observation(plate, p, rng))
+    est = mapper.estimate()
+    share = est.votes / est.votes.max()
+    right = np.isclose(np.cos(est.theta), 1.0, atol=0.01)
+    assert right.sum() == 1
+    assert share[right][0] < 0.25 and share[~right].min() > 0.4

@@ -12,6 +12,7 @@ from explorer.planning.pathgain import (
     ambiguous_axes,
     gain_cells,
     side_support,
+    silent_sides,
     swept_cells,
 )
 from explorer.planning.strategies import (
@@ -266,8 +267,67 @@ def test_unheard_sides_are_pushed_out_for_the_gain_during_the_opening():
     replan(strategy, ctx)
     after = strategy.recall(at(ctx, [0.2, 0.8]))                 # after `memory`
     assert after.travelled == pytest.approx(0.6)
-    assert strategy.optimistic(square, diagonal, after) is square
+    # after it, the sides no echo explains alone move out by alone_optimism: here all four
+    # (the diagonal disks touch left and bottom together)
+    assert np.allclose(strategy.optimistic(square, diagonal, after).bounds,
+                       (-0.2, -0.2, 1.2, 1.2))
+    quiet = pathgain(heard_count=3, optimism=0.4, memory=0.6, alone_optimism=0.0)
+    replan(quiet, ctx)
+    assert quiet.optimistic(square, diagonal, quiet.recall(at(ctx, [0.2, 0.8]))) is square
     assert pathgain(optimism=0.0).optimistic(square, diagonal, opening) is square
+
+
+def test_alone_support_drops_the_echoes_two_sides_explain():
+    square = Plate.rectangle(1.0, 1.0)
+    t = np.array([0.2, 0.28, 0.36])
+    diagonal = np.column_stack([t, t, t])            # each disk touches left and bottom
+    left = np.array([[0.1, 0.5, 0.1], [0.12, 0.4, 0.12], [0.15, 0.6, 0.15]])
+    r, theta = square.lines
+    normals = [tuple(n) for n in np.round(np.column_stack([np.cos(theta), np.sin(theta)]), 6)]
+    both = dict(zip(normals, side_support(square, np.vstack([diagonal, left]), 0.02,
+                                          alone=True), strict=True))
+    assert both[(-1.0, 0.0)] == 3 and both[(0.0, -1.0)] == 0
+    assert sum(both.values()) == 3
+
+
+def test_a_silent_side_is_pushed_out_after_the_opening():
+    # a long plate seen from its left end: the right side's vote is a tenth of the others'
+    plate = Plate.rectangle(2.0, 1.0)
+    r, theta = plate.lines
+    votes = np.column_stack([theta, np.where(np.isclose(np.cos(theta), 1.0), 0.1, 1.0)])
+    assert list(silent_sides(plate, votes, 0.25)) == [bool(np.isclose(c, 1.0))
+                                                     for c in np.cos(theta)]
+    strategy = pathgain(alone_optimism=0.0, far_optimism=1.0, memory=0.0)
+    spec = GridSpec((-0.1, -0.1), 0.02, (70, 120))
+    ctx = PlanningContext(np.array([[0.7, 0.5]]), np.array([0.5, 0.5]),
+                          np.full(spec.shape, 0.5), spec, plate, side_votes=votes)
+    memory = strategy.recall(ctx)
+    assert np.allclose(strategy.optimistic(plate, None, memory, votes).bounds,
+                       (0.0, 0.0, 3.0, 1.0))
+
+
+def test_the_stopping_rule_ends_when_no_route_gains_enough():
+    plate = Plate.rectangle(1.7, 1.0)
+    spec = GridSpec((-0.1, -0.1), 0.01, (120, 190))
+    cand = np.array([[1.2, 0.5], [0.6, 0.8]])
+    x, y = spec.centers()
+    labelled = np.where(plate.contains(np.column_stack([x.ravel(), y.ravel()])), 0.0, 0.5)
+    done = labelled.reshape(spec.shape)
+    open_ = done.copy()
+    open_[(x > 1.3) & (y < 0.9) & (y > 0.1)] = 0.5     # 0.04 m² of M̂ still to label
+    # every side heard alone by three echoes 0.15 m from it (no side is pushed out)
+    k = np.array([0.4, 0.5, 0.6])
+    heard = np.vstack([np.column_stack([np.full(3, 0.15), k, np.full(3, 0.15)]),
+                       np.column_stack([np.full(3, 1.55), k, np.full(3, 0.15)]),
+                       np.column_stack([k + 0.4, np.full(3, 0.15), np.full(3, 0.15)]),
+                       np.column_stack([k + 0.4, np.full(3, 0.85), np.full(3, 0.15)])])
+    for prob, exhausted in ((done, True), (open_, False), (np.full(spec.shape, 0.5), False)):
+        strategy = pathgain(memory=0.0)
+        ctx = PlanningContext(cand, np.array([0.8, 0.35]), prob, spec, plate,   # not midway
+                              echoes=heard)
+        strategy.choose(ctx, np.random.default_rng(0))
+        assert strategy.exhausted is exhausted
+    assert not pathgain(memory=0.0, stop_share=0.0).exhausted
 
 
 @pytest.mark.parametrize("heading, expected", [(np.pi / 4, (1, 1)), (-3 * np.pi / 4, (-1, -1)),

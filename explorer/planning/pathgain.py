@@ -82,15 +82,25 @@ def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int 
     return GainCells(xy, counts[keep] * spec.cell**2)
 
 
+def block_side(plate: Plate, cell: float, pool: int, max_blocks: int) -> int:
+    """Cells per side of a gain block: `pool`, or more when M̂'s bounding box would hold
+    over `max_blocks` blocks, so that the gain costs about the same on any plate."""
+    x0, y0, x1, y1 = plate.bounds
+    cells = max(x1 - x0, 0.0) * max(y1 - y0, 0.0) / cell**2
+    return max(pool, int(np.ceil(np.sqrt(cells / max(max_blocks, 1)))))
+
+
 def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: Plate,
                 step: float, shrink: float, covered: BoolArray | None = None,
-                first_sample: bool = False, max_length: FloatArray | None = None) -> BoolArray:
+                first_sample: bool = False, max_length: FloatArray | None = None,
+                max_samples: int | None = None) -> BoolArray:
     """Union of the expected measurement disks along straight paths (the indicator in A).
 
     For each path k (starts[k] → ends[k]) and sample q_m every `step` (the end included,
     the start only with `first_sample`), the disk of radius max(D_M̂(q_m) − shrink, 0) is
     OR-ed into row k of the (K, C) mask `covered` (zeros when None) and returned. With
-    `max_length` (K,), path k ends after that length (the travel budget).
+    `max_length` (K,), path k ends after that length (the travel budget); with
+    `max_samples`, a path longer than that many steps is sampled at length/max_samples.
     """
     a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
     if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 2:
@@ -103,10 +113,13 @@ def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: 
         return out
     full = np.hypot(*(b - a).T)
     length = full if max_length is None else np.minimum(full, np.maximum(max_length, 0.0))
-    n = max(int(np.ceil(length.max() / step)), 1)
+    steps = np.full(len(a), float(step))
+    if max_samples is not None:
+        steps = np.maximum(steps, length / max(int(max_samples), 1))
+    n = max(int(np.ceil((length / steps).max())), 1)
     safe_len = np.where(full > 0, full, 1.0)
     for m in range(0 if first_sample else 1, n + 1):
-        t = np.minimum(m * step, length) / safe_len
+        t = np.minimum(m * steps, length) / safe_len
         q = a + t[:, None] * (b - a)                                      # (K, 2)
         r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K,)
         d2 = ((cells[None, :, 0] - q[:, 0, None]) ** 2
@@ -150,13 +163,28 @@ def ambiguous_axes(plate: Plate, s: FloatArray, tolerance: float) -> FloatArray:
     return n[pairs[ok, 0]]
 
 
-def side_support(plate: Plate, echoes: FloatArray, tolerance: float) -> NDArray[np.int64]:
+def side_support(plate: Plate, echoes: FloatArray, tolerance: float,
+                 alone: bool = False) -> NDArray[np.int64]:
     """How many mapped echoes each side of M̂ explains: |D_k(q_i) − d_i| < tolerance, with
-    D_k(q) = r_k − n_k·q the distance from q to side k (the disk of echo i touches side k)."""
+    D_k(q) = r_k − n_k·q the distance from q to side k (the disk of echo i touches side k).
+    With `alone`, only the echoes no other side explains: a side that merely hugs the known
+    region touches the disks where the real nearest sides do (a long plate's far end)."""
     e = np.asarray(echoes, dtype=float).reshape(-1, 3)
     r, theta = plate.lines
     dist = r[None, :] - (e[:, :1] * np.cos(theta)[None, :] + e[:, 1:2] * np.sin(theta)[None, :])
-    return np.count_nonzero(np.abs(dist - e[:, 2:3]) < tolerance, axis=0)
+    touch = np.abs(dist - e[:, 2:3]) < tolerance
+    if alone:
+        touch &= touch.sum(axis=1, keepdims=True) == 1
+    return np.count_nonzero(touch, axis=0)
+
+
+def silent_sides(plate: Plate, side_votes: FloatArray, share: float) -> BoolArray:
+    """The sides of `plate` (in `plate.lines` order) whose vote share in `side_votes`
+    (θ_k, share; matched by angle) is below `share`."""
+    _, theta = plate.lines
+    v = np.asarray(side_votes, dtype=float).reshape(-1, 2)
+    gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - v[None, :, 0]))))
+    return v[np.argmin(gap, axis=1), 1] < share
 
 
 def _with_sides(plate: Plate, r: FloatArray) -> Plate:
@@ -185,6 +213,8 @@ class PathGainParams:
     step: float = 0.04                 # Δ' between gain samples along a path [m]
     shrink: float = 0.04               # ε [m]
     pool: int = 3                      # cells per block side for the union test
+    max_blocks: int = 2500             # more blocks in M̂'s box → larger blocks (big plates)
+    max_samples: int = 50              # gain samples per path at most (longer: wider Δ')
     base_length: float = 0.10          # L_0 [m]
     turn_penalty: float = 0.02         # κ [m/rad]
     hysteresis: float = 0.05           # η
@@ -207,6 +237,10 @@ class PathGainParams:
     heard_count: int = 3               # echoes a side of M̂ must explain to count as heard
     heard_tolerance: float = 0.02      # [m] an echo explains a side within this
     optimism: float = 0.4              # [m] unheard sides pushed out for the gain, during memory
+    far_optimism: float = 1.0          # [m] silent sides pushed out, after `memory`
+    silent_vote: float = 0.25          # a side below this share of the strongest vote is silent
+    alone_optimism: float = 0.2        # [m] push, after `memory`, of a side no echo heard alone
+    stop_share: float = 0.001          # [1/m] stop when the best J < this share of M̂'s area
 
 
 @dataclass(frozen=True)
@@ -247,7 +281,8 @@ class PathGainStrategy(Strategy):
             raise GeometryError("pathgain: no plate estimate yet")
         s = np.asarray(context.sensor_xy, dtype=float)
         cand = np.asarray(context.candidates, dtype=float)
-        cells = gain_cells(context.probability, context.spec, plate, p.pool)
+        cells = gain_cells(context.probability, context.spec, plate,
+                           block_side(plate, context.spec.cell, p.pool, p.max_blocks))
         n = len(cand)
         len1 = np.hypot(*(cand - s).T)
         turn0 = np.zeros(n)
@@ -255,7 +290,8 @@ class PathGainStrategy(Strategy):
             turn0 = _angle(heading[None, :], cand - s)
         cost1 = len1 + p.turn_penalty * turn0 + p.base_length
         one = np.repeat(s[None, :], n, axis=0)
-        first = swept_cells(cells.xy, one, cand, plate, p.step, p.shrink)   # (N, C)
+        first = swept_cells(cells.xy, one, cand, plate, p.step, p.shrink,
+                            max_samples=p.max_samples)                      # (N, C)
         gain1 = first.astype(float) @ cells.area
         go1 = (p.cost_to_go * _mean_distance_left(cells, first, cand)
                if p.cost_to_go > 0.0 else 0.0)
@@ -272,7 +308,7 @@ class PathGainStrategy(Strategy):
                 starts, ends = g1[kk], lattice[gg]
                 turn1 = _angle((g1 - s)[kk], ends - starts)
                 both = swept_cells(cells.xy, starts, ends, plate, p.step, p.shrink,
-                                   covered=first[top][kk])
+                                   covered=first[top][kk], max_samples=p.max_samples)
                 gain2 = both.astype(float) @ cells.area
                 cost2 = (cost1[top][kk] + len2[kk, gg] + p.turn_penalty * turn1)
                 if p.cost_to_go > 0.0:
@@ -299,13 +335,27 @@ class PathGainStrategy(Strategy):
             out = np.maximum(out, far)
         return _with_sides(plate, out)
 
-    def optimistic(self, plate: Plate, echoes: FloatArray | None, memory: _Memory) -> Plate:
+    def optimistic(self, plate: Plate, echoes: FloatArray | None, memory: _Memory,
+                   side_votes: FloatArray | None = None) -> Plate:
         """M̂ for the gain: during the first `memory` of travel, every side that fewer than
         `heard_count` mapped echoes explain (`side_support`) pushed out by `optimism`. An
         unheard side only hugs the known region (the estimate has nothing beyond it), so
-        the plate may well go on there; a side that many echoes touch is where it ends."""
+        the plate may well go on there; a side that many echoes touch is where it ends.
+        Later, every side whose beamforming vote is below `silent_vote` of the strongest
+        side's (`silent_sides`: no edge within the record's range, the far end of a long
+        plate) is pushed out by `far_optimism`, and every side that fewer than `heard_count`
+        echoes explain alone (a mirror of the edge the sensor runs along, which every disk
+        touches with it) by `alone_optimism`."""
         p = self.params
-        if memory.travelled >= p.memory or echoes is None or p.optimism <= 0.0:
+        if memory.travelled >= p.memory:
+            push = np.zeros(4)
+            if side_votes is not None and p.far_optimism > 0.0:
+                push = p.far_optimism * silent_sides(plate, side_votes, p.silent_vote)
+            if echoes is not None and p.alone_optimism > 0.0:
+                alone = side_support(plate, echoes, p.heard_tolerance, alone=True)
+                push = np.maximum(push, p.alone_optimism * (alone < p.heard_count))
+            return _with_sides(plate, plate.lines[0] + push)
+        if echoes is None or p.optimism <= 0.0:
             return plate
         unheard = side_support(plate, echoes, p.heard_tolerance) < p.heard_count
         return _with_sides(plate, plate.lines[0] + p.optimism * unheard)
@@ -357,6 +407,7 @@ class PathGainStrategy(Strategy):
         """Index of the next goal: thesis utility without M̂ before the first estimate, the
         resolving move while the sensor is midway between opposite sides, else argmax J
         (the thesis utility with M̂ when no path is expected to gain anything)."""
+        self.exhausted = False
         memory = self.recall(context)
         s = np.asarray(context.sensor_xy, dtype=float)
         plate = context.plate_estimate
@@ -375,9 +426,14 @@ class PathGainStrategy(Strategy):
         if len(cand) > self.params.max_candidates:
             idx = np.linspace(0, len(cand) - 1, self.params.max_candidates).round().astype(int)
             idx = np.unique(idx)
-        gain_plate = self.optimistic(self.remembered(plate, memory), context.echoes, memory)
+        gain_plate = self.optimistic(self.remembered(plate, memory), context.echoes, memory,
+                                     context.side_votes)
         sub = PlanningContext(cand[idx], s, context.probability, context.spec, gain_plate)
         score = self.scores(sub, memory.heading)
+        # the stopping rule: the best route labels less than stop_share of M̂ per metre
+        p = self.params
+        self.exhausted = bool(p.stop_share > 0.0 and memory.travelled >= p.memory
+                              and score.max(initial=0.0) < p.stop_share * plate.area)
         if not np.any(score > 0):
             return argmax_random_tie(utilities(context, context.plate_estimate, self.alpha), rng)
         return int(idx[argmax_random_tie(score, rng)])

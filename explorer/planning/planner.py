@@ -34,11 +34,14 @@ from ugw_slam.core.config import Config, ExplorerConfig
 from ugw_slam.core.geometry import Plate
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec, regrid
+from ugw_slam.mapping.rectangle import RectangleEstimate
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 STOP_NO_VALID = "no_valid_frontier"
+#: the strategy's stopping rule: no route is expected to gain enough for its travel
+STOP_LOW_GAIN = "gain_below_travel"
 #: a disk mapped at a tracked position is taken to lie within this many times the tracker's
 #: per-axis position spread σ̂ of the true one (`widen`)
 POSE_SIGMAS = 3.0
@@ -73,11 +76,23 @@ class Plan:
 
 
 def planning_context(maps: GatedMaps, candidates: FloatArray, sensor_xy: FloatArray,
-                     plate_estimate: Plate | None, heading: float | None,
+                     estimate: RectangleEstimate | None, heading: float | None,
                      echoes: FloatArray | None) -> PlanningContext:
-    """The one builder of `PlanningContext`: the maps' grid and beliefs, no truth."""
+    """The one builder of `PlanningContext`: the maps' grid and beliefs, no truth. Each side's
+    vote is taken per measurement that could hear it (within sensing.r_max of its line) and
+    given as a share of the strongest side's; a side no measurement could hear has 0."""
+    votes = None
+    if estimate is not None:
+        mapper = maps.mapper
+        at = np.asarray(mapper.positions, dtype=float).reshape(-1, 2)
+        n = np.stack([np.cos(estimate.theta), np.sin(estimate.theta)], axis=1)
+        in_range = np.count_nonzero(estimate.r[None, :] - at @ n.T
+                                    <= maps.config.sensing.r_max, axis=0)
+        per = np.where(in_range > 0, estimate.votes * mapper.count / np.maximum(in_range, 1), 0.0)
+        votes = np.column_stack([estimate.theta, per / max(float(per.max()), 1e-12)])
     return PlanningContext(candidates, sensor_xy, maps.mapper.probability, maps.spec,
-                           plate_estimate, heading, echoes)
+                           None if estimate is None else estimate.plate, heading, echoes,
+                           votes)
 
 
 class SetAside:
@@ -117,6 +132,7 @@ class FrontierPlanner:
         self.unreachable = 0
         self.frontiers: Frontiers | None = None
         self.plate_estimate: Plate | None = None
+        self.estimate: RectangleEstimate | None = None
         self._safe: tuple[tuple[int, float], BoolArray] | None = None
         self._rejoined: tuple[object, tuple[int, int], BoolArray, FloatArray | None] | None = None
         self._reach: tuple[BoolArray, FloatArray, ReachMap] | None = None
@@ -216,7 +232,7 @@ class FrontierPlanner:
         """Algorithm 2: frontiers → valid points → strategy → safe path; or a stop reason."""
         ex, mapper = self.ex, self.maps.mapper
         self.replans += 1
-        estimate = mapper.estimate()
+        estimate = self.estimate = mapper.estimate()
         self.plate_estimate = estimate.plate if estimate is not None else None
         fr = extract_frontiers(mapper.in_plate, mapper.radius, self.spec, ex.rho,
                                self.maps.unknown(ex.outside_threshold))
@@ -230,6 +246,8 @@ class FrontierPlanner:
             candidates[idx[~ok]] = False  # approachable: a safe motion brings it Δ closer
         self.unreachable = int(np.count_nonzero(fr.valid & ~candidates))
         plan = self._choose(fr, candidates, safe, sensor_xy, heading)
+        if self.strategy.exhausted:
+            return STOP_LOW_GAIN
         if plan is None and self._readmit(fr, sensor_xy):
             return self.replan(sensor_xy, heading)
         return STOP_NO_VALID if plan is None else plan
@@ -245,7 +263,7 @@ class FrontierPlanner:
         start, cells = (sensor_xy, safe) if back is None else (back, self._base())
         while candidates.any():
             idx = np.flatnonzero(candidates)
-            ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.plate_estimate,
+            ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.estimate,
                                    heading, echoes)
             choice = self.strategy.choose(ctx, self.rng)
             k = idx[choice]

@@ -40,6 +40,7 @@ class PlanningContext:
     plate_estimate: Plate | None        # M̂, None before the first estimate
     heading: float | None = None        # robot heading estimate [rad] (tracker or backend)
     echoes: FloatArray | None = None    # (T, 3) x, y, first echo of the mapped echoes
+    side_votes: FloatArray | None = None   # (4, 2) θ_k and vote share of M̂'s sides
 
     def distances(self) -> FloatArray:
         """Euclidean distance d(p_k) from the sensor to every candidate."""
@@ -49,15 +50,18 @@ class PlanningContext:
 class Strategy(ABC):
     """Picks the next goal among the valid frontier points.
 
-    `choose` has no side effects (the engine may ask again after setting a goal aside);
-    `accept` is called once for every plan the engine can drive (a safe path exists) and
-    is where a strategy with memory updates it. `multi_step` strategies are replanned after
-    every s_exp of travel (sec. 3.1.5), or after `replan_step` [m] when they set one.
+    `choose` has no side effects (the engine may ask again after setting a goal aside) but
+    one: it sets `exhausted` when it judges that no candidate is worth its travel, and the
+    planner then ends the run (STOP_LOW_GAIN). `accept` is called once for every plan the
+    engine can drive (a safe path exists) and is where a strategy with memory updates it.
+    `multi_step` strategies are replanned after every s_exp of travel (sec. 3.1.5), or after
+    `replan_step` [m] when they set one.
     """
 
     name: str = ""
     multi_step: bool = False
     replan_step: float | None = None
+    exhausted: bool = False
 
     @abstractmethod
     def choose(self, context: PlanningContext, rng: np.random.Generator) -> int:

@@ -13,7 +13,7 @@ and a linear interpolation of r between the two θ rows bracketing the refined �
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -29,13 +29,16 @@ FloatArray = NDArray[np.float64]
 class RectangleEstimate:
     """Estimated plate M̂: side k has outward normal θ0 + kπ/2 and offset r[k] (world frame).
 
-    `score` is the maximised objective of eq. 3.5 divided by the number of measurements.
+    `score` is the maximised objective of eq. 3.5 divided by the number of measurements, and
+    `votes[k]` side k's share of it, L̂(r_k, θ_k) per measurement: a side no echo put there
+    (it only bounds the known region) has a vote near the noise floor.
     """
 
     plate: Plate
     score: float
     theta0: float
     r: FloatArray
+    votes: FloatArray = field(default_factory=lambda: np.zeros(4))
 
     @property
     def theta(self) -> FloatArray:
@@ -110,6 +113,7 @@ def estimate_rectangle(bmap: BeamformingMap, lower: FloatArray | None = None,
         return float(offset[row] + bmap.rho[0] + (lo[row] + i + off) * bmap.r_step)
 
     r = np.empty(4)
+    votes = np.array([rowmax[k0 + k * q] for k in range(4)]) / bmap.count
     for k in range(4):
         row = k0 + k * q
         r0 = refined_r(row)
@@ -118,9 +122,9 @@ def estimate_rectangle(bmap: BeamformingMap, lower: FloatArray | None = None,
         r[k] = r0 + abs(delta) * (r1 - r0) if abs(r1 - r0) <= 4 * bmap.r_step else r0
     theta0 = (k0 + delta) * dtheta
     if theta0 < 0.0:
-        theta0, r = theta0 + np.pi / 2, np.roll(r, -1)
+        theta0, r, votes = theta0 + np.pi / 2, np.roll(r, -1), np.roll(votes, -1)
     elif theta0 >= np.pi / 2:
-        theta0, r = theta0 - np.pi / 2, np.roll(r, 1)
+        theta0, r, votes = theta0 - np.pi / 2, np.roll(r, 1), np.roll(votes, 1)
     for k in range(2):  # degenerate width (flat map): open the pair by one r step
         if r[k] + r[k + 2] <= 1e-9:
             r[k] += bmap.r_step
@@ -128,7 +132,7 @@ def estimate_rectangle(bmap: BeamformingMap, lower: FloatArray | None = None,
     thetas = theta0 + np.arange(4) * (np.pi / 2)
     plate = Plate.from_lines(r, thetas)
     return RectangleEstimate(plate=plate, score=float(score[k0]) / bmap.count,
-                             theta0=float(theta0), r=r)
+                             theta0=float(theta0), r=r, votes=votes)
 
 
 def rectangle_errors(estimate: RectangleEstimate, plate: Plate) -> tuple[float, float]:
