@@ -119,12 +119,16 @@ def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: 
     n = max(int(np.ceil((length / steps).max())), 1)
     safe_len = np.where(full > 0, full, 1.0)
     for m in range(0 if first_sample else 1, n + 1):
-        t = np.minimum(m * steps, length) / safe_len
-        q = a + t[:, None] * (b - a)                                      # (K, 2)
-        r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K,)
+        # a path whose end was sampled already would OR the same disk again
+        k = np.flatnonzero((m - 1) * steps < length) if m > 0 else np.arange(len(a))
+        if k.size == 0:
+            break
+        t = np.minimum(m * steps[k], length[k]) / safe_len[k]
+        q = a[k] + t[:, None] * (b[k] - a[k])                              # (K', 2)
+        r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K',)
         d2 = ((cells[None, :, 0] - q[:, 0, None]) ** 2
-              + (cells[None, :, 1] - q[:, 1, None]) ** 2)                  # (K, C)
-        out |= d2 <= (r * r)[:, None]
+              + (cells[None, :, 1] - q[:, 1, None]) ** 2)                  # (K', C)
+        out[k] |= d2 <= (r * r)[:, None]
     return out
 
 
