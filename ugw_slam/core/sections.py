@@ -214,8 +214,9 @@ class ExplorerConfig(_Section):
                                        doc="measurements at the start, mapped together: the echo "
                                            "gate hears the one nearest their median first")
     pose_jump_tolerance: float = _num(0.04, 0.0, 10.0, lo_open=True,
-                                      doc="reject a tracker position farther than the travel "
-                                          "since the last accepted one plus this [m]")
+                                      doc="reject a tracker position farther than this from "
+                                          "where the drive commands since the last accepted "
+                                          "one put the sensor [m]")
     max_pose_losses: int = _num(5, 1, 100_000,
                                 doc="consecutive measurements without an accepted tracker "
                                     "pose before the run stops (tracker_lost)")
