@@ -118,6 +118,9 @@ def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: 
         steps = np.maximum(steps, length / max(int(max_samples), 1))
     n = max(int(np.ceil((length / steps).max())), 1)
     safe_len = np.where(full > 0, full, 1.0)
+    order = np.argsort(cells[:, 0], kind="stable")      # cells by x: a sample's disks touch
+    xs, sorted_cells = cells[order, 0], cells[order]     # only the slice between their ends
+    covered_sorted = out[:, order]
     for m in range(0 if first_sample else 1, n + 1):
         # a path whose end was sampled already would OR the same disk again
         k = np.flatnonzero((m - 1) * steps < length) if m > 0 else np.arange(len(a))
@@ -126,9 +129,15 @@ def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: 
         t = np.minimum(m * steps[k], length[k]) / safe_len[k]
         q = a[k] + t[:, None] * (b[k] - a[k])                              # (K', 2)
         r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K',)
-        d2 = ((cells[None, :, 0] - q[:, 0, None]) ** 2
-              + (cells[None, :, 1] - q[:, 1, None]) ** 2)                  # (K', C)
-        out[k] |= d2 <= (r * r)[:, None]
+        c0 = int(np.searchsorted(xs, (q[:, 0] - r).min() - 1e-9, side="left"))
+        c1 = int(np.searchsorted(xs, (q[:, 0] + r).max() + 1e-9, side="right"))
+        if c1 <= c0:
+            continue
+        part = sorted_cells[c0:c1]
+        d2 = ((part[None, :, 0] - q[:, 0, None]) ** 2
+              + (part[None, :, 1] - q[:, 1, None]) ** 2)                  # (K', C')
+        covered_sorted[k, c0:c1] |= d2 <= (r * r)[:, None]
+    out[:, order] = covered_sorted
     return out
 
 
