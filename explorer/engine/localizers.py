@@ -91,7 +91,7 @@ class SlamLocalizer:
         pose = self.session.add(self.odometry.increment(),
                                 heard_echoes(observation, self.further))
         self._believe(pose)
-        if not (np.all(np.isfinite(self.sensor_xy)) and self.mapper.within_reach(self.sensor_xy)):
+        if not self.mapper.within_reach(self.sensor_xy):
             return Fix(self.sensor_xy, stop=STOP_OFF_GRID)
         return Fix(self.sensor_xy, pose_index=self.session.index)
 

@@ -75,24 +75,25 @@ class Plan:
     path: Path
 
 
+def side_votes(maps: GatedMaps, estimate: RectangleEstimate) -> FloatArray:
+    """(4, 2): θ_k and the vote of each side of M̂, taken per measurement that could hear it
+    (within sensing.r_max of its line) and given as a share of the strongest side's; a side
+    no measurement could hear has 0."""
+    mapper = maps.mapper
+    at = np.asarray(mapper.positions, dtype=float).reshape(-1, 2)
+    n = np.stack([np.cos(estimate.theta), np.sin(estimate.theta)], axis=1)
+    in_range = np.count_nonzero(estimate.r[None, :] - at @ n.T <= maps.config.sensing.r_max,
+                                axis=0)
+    per = np.where(in_range > 0, estimate.votes * mapper.count / np.maximum(in_range, 1), 0.0)
+    return np.column_stack([estimate.theta, per / max(float(per.max()), 1e-12)])
+
+
 def planning_context(maps: GatedMaps, candidates: FloatArray, sensor_xy: FloatArray,
-                     estimate: RectangleEstimate | None, heading: float | None,
-                     echoes: FloatArray | None) -> PlanningContext:
-    """The one builder of `PlanningContext`: the maps' grid and beliefs, no truth. Each side's
-    vote is taken per measurement that could hear it (within sensing.r_max of its line) and
-    given as a share of the strongest side's; a side no measurement could hear has 0."""
-    votes = None
-    if estimate is not None:
-        mapper = maps.mapper
-        at = np.asarray(mapper.positions, dtype=float).reshape(-1, 2)
-        n = np.stack([np.cos(estimate.theta), np.sin(estimate.theta)], axis=1)
-        in_range = np.count_nonzero(estimate.r[None, :] - at @ n.T
-                                    <= maps.config.sensing.r_max, axis=0)
-        per = np.where(in_range > 0, estimate.votes * mapper.count / np.maximum(in_range, 1), 0.0)
-        votes = np.column_stack([estimate.theta, per / max(float(per.max()), 1e-12)])
+                     plate_estimate: Plate | None, heading: float | None,
+                     echoes: FloatArray | None, votes: FloatArray | None) -> PlanningContext:
+    """The one builder of `PlanningContext`: the maps' grid and beliefs, no truth."""
     return PlanningContext(candidates, sensor_xy, maps.mapper.probability, maps.spec,
-                           None if estimate is None else estimate.plate, heading, echoes,
-                           votes)
+                           plate_estimate, heading, echoes, votes)
 
 
 class SetAside:
@@ -131,11 +132,16 @@ class FrontierPlanner:
         self.replans = 0
         self.unreachable = 0
         self.frontiers: Frontiers | None = None
-        self.plate_estimate: Plate | None = None
         self.estimate: RectangleEstimate | None = None
+        self.side_votes: FloatArray | None = None
         self._safe: tuple[tuple[int, float], BoolArray] | None = None
         self._rejoined: tuple[object, tuple[int, int], BoolArray, FloatArray | None] | None = None
         self._reach: tuple[BoolArray, FloatArray, ReachMap] | None = None
+
+    @property
+    def plate_estimate(self) -> Plate | None:
+        """M̂ at the last replan, None before the first estimate."""
+        return None if self.estimate is None else self.estimate.plate
 
     @property
     def spec(self) -> GridSpec:
@@ -233,7 +239,7 @@ class FrontierPlanner:
         ex, mapper = self.ex, self.maps.mapper
         self.replans += 1
         estimate = self.estimate = mapper.estimate()
-        self.plate_estimate = estimate.plate if estimate is not None else None
+        self.side_votes = None if estimate is None else side_votes(self.maps, estimate)
         fr = extract_frontiers(mapper.in_plate, mapper.radius, self.spec, ex.rho,
                                self.maps.unknown(ex.outside_threshold))
         self.frontiers = fr
@@ -263,8 +269,8 @@ class FrontierPlanner:
         start, cells = (sensor_xy, safe) if back is None else (back, self._base())
         while candidates.any():
             idx = np.flatnonzero(candidates)
-            ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.estimate,
-                                   heading, echoes)
+            ctx = planning_context(self.maps, fr.xy[idx], sensor_xy, self.plate_estimate,
+                                   heading, echoes, self.side_votes)
             choice = self.strategy.choose(ctx, self.rng)
             k = idx[choice]
             path = plan_path(cells, self.spec, start, fr.xy[k],

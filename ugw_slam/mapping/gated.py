@@ -120,8 +120,7 @@ class GatedMaps:
         kept) when the grids could not grow to hold a position (`PlateMapper.within_reach`):
         better the old maps than measurements lost."""
         at = np.asarray(positions, dtype=float).reshape(-1, 2)
-        if (len(at) == 0 or len(at) != len(self.gated) or not np.all(np.isfinite(at))
-                or not self.mapper.within_reach(at)):
+        if len(at) == 0 or len(at) != len(self.gated) or not self.mapper.within_reach(at):
             return False
         self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
         for k, echo, short in self.log:

@@ -143,26 +143,20 @@ def regrid(values: NDArray[np.generic], old: GridSpec, new: GridSpec,
            fill: float | bool) -> NDArray[np.generic]:
     """`values` laid out on `old`, carried over to `new` (same lattice): the cells both hold
     are copied, the others set to `fill`."""
-    if values.shape[:2] != old.shape:
+    if values.shape != old.shape:
         raise GeometryError(f"regrid: values of shape {values.shape} are not on the grid "
                             f"{old.shape}")
-    out = np.full(new.shape + values.shape[2:], fill, dtype=values.dtype)
     di, dj = old.offset_in(new)
-    ny, nx = old.shape
-    r0, r1 = max(di, 0), min(di + ny, new.shape[0])
-    c0, c1 = max(dj, 0), min(dj + nx, new.shape[1])
-    if r0 < r1 and c0 < c1:
-        out[r0:r1, c0:c1] = values[r0 - di:r1 - di, c0 - dj:c1 - dj]
-    return out
+    return block(values, (-di, new.shape[0] - di), (-dj, new.shape[1] - dj), fill)
 
 
 def block(values: NDArray[np.generic], rows: tuple[int, int], cols: tuple[int, int],
-          fill: float) -> NDArray[np.generic]:
+          fill: float | bool) -> NDArray[np.generic]:
     """values[r0:r1, c0:c1] for a block that may reach past the grid (negative or too large
     indices): the cells beyond it hold `fill` (what a grown grid would hold there)."""
     (r0, r1), (c0, c1) = rows, cols
     out = np.full((max(r1 - r0, 0), max(c1 - c0, 0)), fill, dtype=values.dtype)
-    ny, nx = values.shape[:2]
+    ny, nx = values.shape
     a0, a1, b0, b1 = max(r0, 0), min(r1, ny), max(c0, 0), min(c1, nx)
     if a0 < a1 and b0 < b1:
         out[a0 - r0:a1 - r0, b0 - c0:b1 - c0] = values[a0:a1, b0:b1]

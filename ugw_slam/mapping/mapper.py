@@ -136,8 +136,10 @@ class PlateMapper:
 
     def within_reach(self, points: ArrayLike) -> bool:
         """Whether the grids could grow to hold `points` with a record's range around each
-        (sides ≤ MAX_GRID_SIDE)."""
-        p = as_points(points, "points")
+        (sides ≤ MAX_GRID_SIDE); False for a NaN or infinite point."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not np.all(np.isfinite(p)):
+            return False
         x0, x1, y0, y1 = self.spec.extent
         reach = self.config.sensing.r_max + GRID_PAD
         lo = np.minimum(p.min(axis=0) - reach, (x0, y0))
