@@ -218,16 +218,23 @@ def fit_scale(sensor_xy: FloatArray, echoes: list[tuple[float, ...]], theta0: fl
 
     for _ in range(3):
         edge = np.argmin(np.abs(predicted(q) - dm[:, None]), axis=1)
+        # only the lines some echo is associated with are free (a short path may hear two)
+        free = np.concatenate([[0], 1 + np.unique(edge), [5]])
 
-        def residual(q: FloatArray, edge: NDArray = edge) -> FloatArray:
-            return dm - predicted(q)[rows, edge]
+        def residual(x: FloatArray, edge: NDArray = edge, free: NDArray = free,
+                     q: FloatArray = q) -> FloatArray:
+            full = q.copy()
+            full[free] = x
+            return dm - predicted(full)[rows, edge]
 
-        sol = least_squares(residual, q, loss="soft_l1", f_scale=ECHO_SCALE, x_scale="jac")
-        q = sol.x
+        sol = least_squares(residual, q[free], loss="soft_l1", f_scale=ECHO_SCALE,
+                            x_scale="jac")
+        q = q.copy()
+        q[free] = sol.x
     cov = _covariance(sol, robust_scale=True)
     # the scale is identified by how the echoes follow the motion: with too little of it
     # (a path parallel to every edge) the fit is degenerate
-    sigma = float(np.sqrt(cov[5, 5]))
+    sigma = float(np.sqrt(cov[-1, -1]))
     if not (np.isfinite(sigma) and sigma < 0.02 and 0.5 < q[5] < 2.0):
         raise CalibrationError(f"the path does not determine the distance scale "
                                f"(k = {q[5]:.3f} ± {sigma:.3f})")
