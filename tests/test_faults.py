@@ -145,7 +145,75 @@ def test_configuration_level_scenarios_and_bad_strengths():
         configure(cfg, "gremlins", 0.1)
     assert set(SCENARIOS) >= {"none", "outlier_long", "outlier_short", "dropped_echo",
                               "tag_noise", "tag_dropout", "tag_jump", "daq_timeout", "daq_nan",
-                              "wheel_slip", "model_mismatch"}
+                              "wheel_slip", "model_mismatch", "thickness_mismatch",
+                              "transducer_shift", "attenuation"}
+
+
+def test_unknown_plate_scenarios_change_the_simulated_truth_only():
+    cfg = Config()
+    d = cfg.plate.thickness
+    assert [(SCENARIOS[n].default, SCENARIOS[n].lo, SCENARIOS[n].hi, SCENARIOS[n].unit)
+            for n in ("thickness_mismatch", "transducer_shift", "attenuation")] == [
+        (0.15, -0.2, 0.3, "relative thickness error"),
+        (0.1, -0.3, 0.3, "relative centre-frequency shift"),
+        (3.0, 0.0, 20.0, "dB/m")]
+    thin = configure(cfg, "thickness_mismatch", 0.15)
+    assert thin.simulation.thickness == pytest.approx(0.85 * d)
+    assert thin.plate.thickness == d                                  # the stated plate
+    assert configure(cfg, "thickness_mismatch", -0.2).simulation.thickness == pytest.approx(
+        1.2 * d)
+    shifted = configure(cfg, "transducer_shift", 0.1).simulation
+    assert shifted.transducer_center_shift == pytest.approx(0.1)
+    assert shifted.transducer_bandwidth == pytest.approx(0.6)
+    assert configure(cfg, "transducer_shift", -0.3).simulation.transducer_center_shift == (
+        pytest.approx(-0.3))
+    assert configure(cfg, "attenuation", 3.0).simulation.attenuation_db_per_m == 3.0
+    assert configure(cfg, "attenuation", 20.0).simulation.attenuation_db_per_m == 20.0
+    for name, strength in (("thickness_mismatch", 0.15), ("transducer_shift", 0.1),
+                           ("attenuation", 3.0)):
+        changed = configure(cfg, name, strength)
+        assert changed.propagation == cfg.propagation                # the pipeline's model
+        assert changed.replace(**{f"simulation.{k}": getattr(cfg.simulation, k) for k in (
+            "thickness", "transducer_center_shift", "transducer_bandwidth",
+            "attenuation_db_per_m")}) == cfg                          # nothing else changed
+    for name, bad, shown in (("thickness_mismatch", 0.31, r"\[-0.2, 0.3\]"),
+                             ("thickness_mismatch", -0.25, r"\[-0.2, 0.3\]"),
+                             ("transducer_shift", 0.4, r"\[-0.3, 0.3\]"),
+                             ("attenuation", -1.0, r"\[0, 20\]"),
+                             ("attenuation", 25.0, r"\[0, 20\]")):
+        with pytest.raises(ConfigError, match=f"scenario {name}: strength must be in {shown}"):
+            configure(cfg, name, bad)
+
+
+#: sensor positions on the default 1.7 m × 1.0 m plate, 0.2-0.3 m from the nearest edge
+ECHO_AT = ((0.5, 0.25), (0.85, 0.2), (0.3, 0.3), (1.4, 0.7))
+#: tolerance on the ratio of the first echoes, under a third of the +2.7 % effect at
+#: ε = 0.15 (measured 1.028-1.032 over seeds 0, 1, 7: the phase mismatch adds a little)
+RATIO_TOL = 0.008
+
+
+def test_a_thinner_true_plate_lengthens_the_first_echo_by_the_a0_velocity_ratio():
+    # the pipeline converts the round trip with the stated plate's A0 group velocity, so
+    # d*(thin) / d*(matched) ≈ c_g,A0(f_c·d) / c_g,A0(f_c·0.85 d)
+    from explorer.sim.world import SimulatedWorld
+    from ugw_slam.estimation.calibration import a0_group_velocity
+    from ugw_slam.physics.propagation import config_params
+    from ugw_slam.sensing.pipeline import SensingPipeline
+
+    matched = Config()
+    thin = configure(matched, "thickness_mismatch", 0.15)
+    expected = a0_group_velocity(matched) / a0_group_velocity(
+        matched, config_params(thin, "simulation"))
+    assert expected == pytest.approx(1.027, abs=0.001)
+    echoes = {}
+    for name, cfg in (("matched", matched), ("thin", thin)):
+        world, pipeline = SimulatedWorld(cfg), SensingPipeline.from_config(cfg)
+        echoes[name] = np.array([pipeline.process(world.record(np.array(xy))).first_echo
+                                 for xy in ECHO_AT])
+    truth = np.array([world.simulator.nearest_edge_distance(np.array([xy])) for xy in ECHO_AT])
+    np.testing.assert_allclose(echoes["matched"], truth, atol=0.002)
+    np.testing.assert_allclose(echoes["thin"] / echoes["matched"], expected, atol=RATIO_TOL)
+    assert np.all(echoes["thin"] > echoes["matched"] + 0.004)      # ≥ 4 mm long at 0.2 m
 
 
 # -- the safeguard --------------------------------------------------------------------

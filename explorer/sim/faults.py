@@ -3,9 +3,10 @@
 Each scenario (`SCENARIOS`) has one strength parameter and wraps one raw part of a simulated
 run (explorer.sim.run.RawParts: the pipeline, the tracker or the record) before the engine is
 wired, without touching the engine (`FaultWrap`, whose docstring has the table of scenarios);
-wheel_slip and model_mismatch change the run's configuration instead (`configure`). Every
-injector draws from its own generator, seeded from the run seed and the scenario name, and
-counts its draws and its hits.
+wheel_slip, model_mismatch, thickness_mismatch, transducer_shift and attenuation change the
+run's configuration instead (`configure`; the last four make the simulator's true propagation
+disagree with the pipeline's model). Every injector draws from its own generator, seeded from
+the run seed and the scenario name, and counts its draws and its hits.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ SHORT_FACTOR = (0.3, 0.9)
 JUMP_RANGE = (0.05, 0.20)
 #: NaN frames: a run of 1..NAN_RUN NaN samples at a uniform position
 NAN_RUN = 64
+#: transducer_shift: the true transducer's −6 dB bandwidth over its centre frequency
+SHIFT_BANDWIDTH = 0.6
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,9 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("daq_nan", 0.1, "share of records"),
     Scenario("wheel_slip", 0.1, "slip std, share of the motion"),
     Scenario("model_mismatch", 0.03, "relative velocity error", -0.3, 0.3),
+    Scenario("thickness_mismatch", 0.15, "relative thickness error", -0.2, 0.3),
+    Scenario("transducer_shift", 0.1, "relative centre-frequency shift", -0.3, 0.3),
+    Scenario("attenuation", 3.0, "dB/m", 0.0, 20.0),
 )}
 
 
@@ -191,12 +197,22 @@ class DaqFault(Injector):
 
 def configure(config: Config, name: str, strength: float) -> Config:
     """The run's configuration under scenario `name`: wheel_slip sets robot.slip_noise,
-    model_mismatch simulation.velocity_scale = 1 − ε; the others leave it unchanged."""
+    model_mismatch simulation.velocity_scale = 1 − ε, thickness_mismatch
+    simulation.thickness = plate.thickness · (1 − ε), transducer_shift
+    simulation.transducer_center_shift = ε with bandwidth SHIFT_BANDWIDTH, attenuation
+    simulation.attenuation_db_per_m; the others leave it unchanged."""
     value = scenario(name).check(strength)
     if name == "wheel_slip":
         return config.replace(**{"robot.slip_noise": value})
     if name == "model_mismatch":
         return config.replace(**{"simulation.velocity_scale": 1.0 - value})
+    if name == "thickness_mismatch":
+        return config.replace(**{"simulation.thickness": config.plate.thickness * (1.0 - value)})
+    if name == "transducer_shift":
+        return config.replace(**{"simulation.transducer_center_shift": value,
+                                 "simulation.transducer_bandwidth": SHIFT_BANDWIDTH})
+    if name == "attenuation":
+        return config.replace(**{"simulation.attenuation_db_per_m": value})
     return config
 
 
@@ -205,25 +221,35 @@ class FaultWrap:
     """Wraps the raw part of a simulated run that scenario `name` perturbs (table below);
     `injector` is the wrapper it made, for its counts.
 
-    | scenario       | strength                        | part wrapped                             |
-    |----------------|---------------------------------|------------------------------------------|
-    | none           | —                               | nothing (the baseline)                   |
-    | outlier_long   | share p of first echoes         | pipeline: d* → d + U(5, 50) cm           |
-    | outlier_short  | share p of first echoes         | pipeline: d* → d · U(0.3, 0.9)           |
-    | dropped_echo   | share p of first echoes         | pipeline: d* → None                      |
-    | tag_noise      | position std [m]                | tracker: + N(0, std²) per axis           |
-    | tag_dropout    | share p of readings             | tracker: LOST (NaN)                      |
-    | tag_jump       | share p of readings             | tracker: moved U(5, 20) cm               |
-    | daq_timeout    | share p of acquisition attempts | record raises HardwareError              |
-    | daq_nan        | share p of records              | record: a run of 1-64 NaN samples        |
-    | wheel_slip     | slip std, share of the motion   | config robot.slip_noise                  |
-    | model_mismatch | relative velocity error ε       | config simulation.velocity_scale = 1 − ε |
+    | scenario           | strength                   | part wrapped                               |
+    |--------------------|----------------------------|--------------------------------------------|
+    | none               | —                          | nothing (the baseline)                     |
+    | outlier_long       | share p of first echoes    | pipeline: d* → d + U(5, 50) cm             |
+    | outlier_short      | share p of first echoes    | pipeline: d* → d · U(0.3, 0.9)             |
+    | dropped_echo       | share p of first echoes    | pipeline: d* → None                        |
+    | tag_noise          | position std [m]           | tracker: + N(0, std²) per axis             |
+    | tag_dropout        | share p of readings        | tracker: LOST (NaN)                        |
+    | tag_jump           | share p of readings        | tracker: moved U(5, 20) cm                 |
+    | daq_timeout        | share p of DAQ attempts    | record raises HardwareError                |
+    | daq_nan            | share p of records         | record: a run of 1-64 NaN samples          |
+    | wheel_slip         | slip std, share of motion  | config robot.slip_noise                    |
+    | model_mismatch     | relative velocity error ε  | config velocity_scale = 1 − ε              |
+    | thickness_mismatch | relative thickness error ε | config thickness = plate.thickness·(1 − ε) |
+    | transducer_shift   | relative centre shift ε    | config transducer_center_shift = ε, bw 0.6 |
+    | attenuation        | loss [dB/m]                | config attenuation_db_per_m = loss         |
+
+    The config keys of model_mismatch and the three after it are in [simulation] (the
+    true propagation; bw: transducer_bandwidth, SHIFT_BANDWIDTH).
 
     d is the true distance from the sensor to the nearest edge (the ideal d*), so an outlier
     is wrong by construction, also where the detector saw no echo. Only d* is replaced: z'(r)
     and z(r), and so the beamforming map, still hold the true echoes (the detector's failure
-    mode). ε > 0 makes the true waves slower than the pipeline's model, so echoes are
-    overestimated by the share ε: the unsafe direction.
+    mode). model_mismatch ε > 0 makes the true waves slower than the pipeline's model, so
+    echoes are overestimated by the share ε: the unsafe direction. thickness_mismatch ε > 0
+    makes the true plate thinner than stated: A0 is slower at the lower frequency-thickness,
+    so echoes are too long by the A0 group-velocity ratio (2.7 % at 15 %, 6 mm, 100 kHz).
+    transducer_shift moves and narrows the true echo spectrum; attenuation weakens the
+    farther echoes against the nearest one and the noise (which follows the nearest).
     """
 
     name: str
