@@ -5,7 +5,9 @@ says where it was taken, the maps take it through the echo gate, the localizer k
 maps on its belief, and the observer sees the state. Between measurements the planner
 re-checks the goal and the mover drives the sensor Δ = explorer.measure_step along the
 safe path; the safeguard hears every drive command (its prediction of the sensor), and the
-planner's margin widens with the tracker's position spread the safeguard measures. The run
+planner's margin widens with the tracker's position spread the safeguard measures. With an
+online propagation estimate (`OnlinePropagation`), each mapped record is kept for it, and a
+revision at a checkpoint has the maps hear the records again. The run
 stops when no valid frontier is left, at explorer.max_distance (MIN_MOTION says when it is
 reached), when the safeguard or a part says so, or when an acquisition still fails after
 ACQUISITION_RETRIES.
@@ -27,6 +29,7 @@ from explorer.planning.strategies import replan_distance
 from ugw_slam.core.config import ExplorerConfig
 from ugw_slam.core.errors import HardwareError
 from ugw_slam.core.geometry import Plate
+from ugw_slam.estimation.online import OnlinePropagation
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import PlateMapper
@@ -83,12 +86,15 @@ class Explorer:
 
     def __init__(self, explorer: ExplorerConfig, *, sensor: Sensor, localizer: Localizer,
                  maps: GatedMaps, planner: FrontierPlanner, mover: Mover,
-                 safeguard: Safeguard, observer: Callable[[LoopState], None] | None = None
-                 ) -> None:
+                 safeguard: Safeguard, observer: Callable[[LoopState], None] | None = None,
+                 propagation: OnlinePropagation | None = None) -> None:
         self.ex = explorer
         self.sensor, self.localizer, self.maps = sensor, localizer, maps
         self.planner, self.mover, self.safeguard = planner, mover, safeguard
         self.observer = observer
+        self.propagation = propagation
+        if propagation is not None:
+            maps.bound_scale = propagation.bound_scale
         self.state = LoopState(maps.spec, maps.mapper, set_aside=planner.set_aside.cells)
         self.travelled = 0.0
         self.log = RunLog()
@@ -109,12 +115,15 @@ class Explorer:
             return fix.stop
         if obs is not None and fix.mappable:
             verdict = self.maps.add(fix.sensor_xy, obs, fix.pose_index)
+            if self.propagation is not None:
+                self.propagation.mapped(signal)
             if verdict is not None:
                 self.safeguard.note_echo(verdict.dropped or verdict.retracted > 0)
         stop = self.safeguard.stop_reason()
         if stop:
             return stop
         self.localizer.follow()
+        self._revise()
         xy = self.localizer.sensor_xy
         self.log.distance_m.append(self.travelled)
         self.log.echo_m.append(None if obs is None or obs.first_echo is None
@@ -127,6 +136,18 @@ class Explorer:
         if self.observer is not None:
             self.observer(st)
         return ""
+
+    def _revise(self) -> None:
+        """At a checkpoint of the online propagation estimate: the maps hear the records
+        again (sensed with the new model, or with the clearance bound's new scale)."""
+        online = self.propagation
+        if online is None or self.maps.holding or not online.due():
+            return
+        revision = online.revise(self.maps.mapper.positions)
+        if revision is None:
+            return
+        heard = revision.observations
+        self.maps.reheard(self.maps.received if heard is None else heard, online.bound_scale)
 
     def _acquire(self) -> FloatArray | None:
         """A record, retried up to ACQUISITION_RETRIES times on HardwareError (a DAQ timeout

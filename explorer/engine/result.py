@@ -62,6 +62,8 @@ class ExplorationResult:
     reseeds: int = 0
     #: the heading the robot was set down with [deg, plate frame]; None when not known
     start_heading_deg: float | None = None
+    #: the propagation model of the run and its online estimates (`OnlinePropagation.report`)
+    propagation: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The result.json fields of docs/result-format.md ("ugw explore"); SLAM runs add
@@ -84,6 +86,8 @@ class ExplorationResult:
             "replans": self.replans, "echoes_rejected": self.echoes_rejected,
             "unreachable_frontiers": self.unreachable_frontiers,
         }
+        if self.propagation is not None:
+            out["propagation"] = self.propagation
         if self.slam is not None:
             out.update({
                 "ate_rmse_m": self.slam["ate_raw_m"],

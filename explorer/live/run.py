@@ -46,6 +46,7 @@ from explorer.planning.strategies import Strategy, make_strategy
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError, DatasetError, HardwareError
 from ugw_slam.core.geometry import Plate, sensor_position
+from ugw_slam.estimation.online import OnlinePropagation
 from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
@@ -152,7 +153,9 @@ class LiveRun:
         if strategy is None:
             strategy = make_strategy(config.explorer.strategy, config, prior=prior)
         self.adapters = adapters
-        self.pipeline = SensingPipeline.from_config(config)
+        self.online = OnlinePropagation(config) if config.propagation.online else None
+        self.pipeline: SensingPipeline | OnlinePropagation = (self.online if self.online is not None
+                                 else SensingPipeline.from_config(config))
         self.writer = self._open_dataset(Path(dataset), overwrite, bounds)
         self.maps = GatedMaps(config, spec)
         self.safeguard = Safeguard.from_config(config.explorer, start)
@@ -167,7 +170,8 @@ class LiveRun:
         self.observer = observer
         self.engine = Explorer(config.explorer, sensor=self.sensor, localizer=self.localizer,
                                maps=self.maps, planner=self.planner, mover=self.mover,
-                               safeguard=self.safeguard, observer=self._observe)
+                               safeguard=self.safeguard, observer=self._observe,
+                               propagation=self.online)
         self.state = self.engine.state
         self.area_trace: list[float] = []
         self._path_xy: list[FloatArray] = []       # tracked sensor of each recorded pose
@@ -276,6 +280,8 @@ class LiveRun:
             log.stop_detail = log.acquisition_faults[-1]
         log.stopped_because = stopped
         result = exploration_result(self.config, log, self.maps, self.planner, self.world)
+        if self.online is not None:
+            result.propagation = self.online.report()
         loop_estimate = result.plate_estimate
         result.plate_estimate = self.final_estimate()
         labelled = int(np.count_nonzero(self.maps.mapper.in_plate))

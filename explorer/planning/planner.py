@@ -312,14 +312,15 @@ class FrontierPlanner:
     def set_aside_near(self, sensor_xy: FloatArray) -> None:
         """Standing at the safety margin, set aside the valid points within 2ρ that a
         measurement from the margin has covered (radius grid below ρ_eff, the smallest first
-        echo the margin lets the sensor reach, or ρ if larger) and that no safe motion brings
+        echo the margin lets the sensor reach under the bound's scale where it stands, or ρ
+        if larger) and that no safe motion brings
         3Δ closer (Δ while the safe region is smaller than a disk of radius ρ: there it is
         small because little is known, not because of an edge)."""
         ex, mapper = self.ex, self.maps.mapper
         if self.maps.clearance.clearance(sensor_xy)[0] >= self.margin + 2 * ex.measure_step:
             return
-        rho_eff = max(ex.rho, self.margin + ex.echo_tolerance + self.spec.cell / np.sqrt(2)
-                      + ex.measure_step)
+        reach = (self.margin + ex.echo_tolerance) / self.maps.bound_scale_at(sensor_xy)
+        rho_eff = max(ex.rho, reach + self.spec.cell / np.sqrt(2) + ex.measure_step)
         fr = extract_frontiers(mapper.in_plate, mapper.radius, self.spec, ex.rho)
         radius = mapper.radius[fr.rows, fr.cols]
         near = (fr.valid & ~self.set_aside.cells[fr.rows, fr.cols] & (radius < rho_eff)

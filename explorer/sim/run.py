@@ -1,11 +1,12 @@
 """One exploration in simulation: the simulated world's parts wired into the engine.
 
 `build` makes the world and every part from the configuration: the sensor (pulse-echo
-simulator + sensing pipeline), the localizer (the simulated tracker, or a SLAM session on
-drifting wheel odometry for backend.kind ≠ ground-truth), the gated maps, the frontier
-planner with its strategy (``prior`` gets the world's plate as its prior map), the mover and
-the safeguard. `wrap` may replace the raw parts first (fault injection). `run_exploration`
-runs it and joins the engine's log with the world's truth into an `ExplorationResult`.
+simulator + sensing pipeline, with propagation.online the `OnlinePropagation` estimate), the
+localizer (the simulated tracker, or a SLAM session on drifting wheel odometry for
+backend.kind ≠ ground-truth), the gated maps, the frontier planner with its strategy
+(``prior`` gets the world's plate as its prior map), the mover and the safeguard. `wrap` may
+replace the raw parts first (fault injection). `run_exploration` runs it and joins the
+engine's log with the world's truth into an `ExplorationResult`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from explorer.sim.world import (
     SimulatedWorld,
 )
 from ugw_slam.core.config import Config
+from ugw_slam.estimation.online import OnlinePropagation
 from ugw_slam.estimation.session import SlamSession
 from ugw_slam.evaluation.trajectory import slam_errors
 from ugw_slam.mapping.gated import GatedMaps
@@ -39,6 +41,11 @@ from ugw_slam.sensing.pipeline import SensingPipeline
 #: backends without a bias model (EKF, factor graph with backend.odometry_bias false)
 #: (docs/decisions.md, "simulated run")
 ODOMETRY_INFLATION = 10.0
+#: why a pose backend's run keeps the stated model: the echoes' length scale is what the
+#: estimate looks for, so positions smoothed on them cannot give it, and the wheel odometry
+#: knows it only to its scale bias (5 % by default; docs/results/propagation.md, "online")
+ONLINE_NEEDS_TRACKER = ("poses from a pose backend: positions smoothed on the echoes cannot "
+                        "calibrate the echoes' scale (needs a tracker)")
 
 
 @dataclass
@@ -61,6 +68,7 @@ class SimulatedRun:
     planner: FrontierPlanner
     localizer: Localizer
     session: SlamSession | None
+    propagation: OnlinePropagation | None = None
 
 
 def slam_config(config: Config, world: SimulatedWorld) -> Config:
@@ -76,12 +84,22 @@ def slam_config(config: Config, world: SimulatedWorld) -> Config:
             inflation * b.odometry_rotation_noise_deg_per_m})
 
 
+def online_propagation(config: Config) -> OnlinePropagation | None:
+    """The online propagation estimate of the run, or None: propagation.online is off, or
+    the poses come from a pose backend (`ONLINE_NEEDS_TRACKER`)."""
+    if not config.propagation.online or config.backend.kind != "ground-truth":
+        return None
+    return OnlinePropagation(config)
+
+
 def build(config: Config, *, observer: Callable[[LoopState], None] | None = None,
           strategy: Strategy | None = None,
           wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None) -> SimulatedRun:
     """World and engine of one run (module docstring)."""
     world = SimulatedWorld(config)
-    raw = RawParts(SensingPipeline.from_config(config), world.record, world.tracker())
+    online = online_propagation(config)
+    pipeline = online if online is not None else SensingPipeline.from_config(config)
+    raw = RawParts(pipeline, world.record, world.tracker())
     if wrap is not None:
         raw = wrap(raw, world)
     sensor = SimulatedSensor(world, raw.pipeline, raw.record)
@@ -108,14 +126,19 @@ def build(config: Config, *, observer: Callable[[LoopState], None] | None = None
             observer(state)
 
     engine = Explorer(config.explorer, sensor=sensor, localizer=localizer, maps=maps,
-                      planner=planner, mover=mover, safeguard=safeguard, observer=observe)
-    return SimulatedRun(world, engine, maps, planner, localizer, session)
+                      planner=planner, mover=mover, safeguard=safeguard, observer=observe,
+                      propagation=online)
+    return SimulatedRun(world, engine, maps, planner, localizer, session, online)
 
 
 def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
     """The engine's log and the world's truth as one `ExplorationResult`."""
     world = run.world
     result = exploration_result(world.config, log, run.maps, run.planner, world)
+    if run.propagation is not None:
+        result.propagation = run.propagation.report()
+    elif world.config.propagation.online:
+        result.propagation = {"online": {"skipped_because": ONLINE_NEEDS_TRACKER}}
     if run.session is not None:
         poses = run.session.poses()
         true = np.array(world.true_poses).reshape(-1, 3)

@@ -109,6 +109,20 @@ class PropagationConfig(_Section):
     attenuation_db_per_m: float = _num(0.0, 0.0, 200.0,
                                        doc="amplitude loss along the path [dB/m]")
     calibrate: bool = True  # ugw process: estimate the keys above from the recording first
+    online: bool = False  # ugw explore/live: re-estimate them as the records accumulate
+    online_prior: float = _num(0.15, 0.0, 0.5, hi_open=True,
+                               doc="until the estimate is confident the waves may be this "
+                                   "share slower than the model: the clearance bound takes "
+                                   "echo distances times 1 − online_prior")
+    online_first: int = _num(32, 8, 100_000,
+                             doc="mapped records at the first online estimate (then at "
+                                 "twice as many)")
+    online_last: int = _num(512, 8, 100_000,
+                            doc="mapped records after which the model is kept and the "
+                                "stored records are released")
+    online_confidence: float = _num(0.01, 0.0, 0.5, lo_open=True,
+                                    doc="relative standard error of the A0 group velocity "
+                                        "below which an online estimate is confident")
 
 
 @dataclass(frozen=True)

@@ -122,6 +122,11 @@ def blind_range(config: Config) -> float:
 
 
 # -- step 1 ---------------------------------------------------------------------------------
+#: the widest bandwidth and largest centre shift [propagation] admits (transducer_bandwidth,
+#: transducer_center_shift)
+MAX_BANDWIDTH, MAX_CENTER_SHIFT = 5.0, 0.5
+
+
 def fit_transducer(windowed: FloatArray, model: PropagationModel) -> TransducerFit:
     """Transducer centre and bandwidth from the mean power spectrum (module docstring, 1)."""
     fs, n_fft = model.sampling_rate, model.n_fft
@@ -142,9 +147,11 @@ def fit_transducer(windowed: FloatArray, model: PropagationModel) -> TransducerF
     lam, c = float(sol.x[2]), float(sol.x[1])
     s_lam, s_c = float(np.sqrt(cov[2, 2])), float(np.sqrt(cov[1, 1]))
     fitted = model_power(sol.x)
-    if lam < 3.0 * s_lam or lam <= 0.0:
+    b = float(np.sqrt(8.0 * np.log(2.0) / lam) / c) if lam > 0.0 else np.inf
+    # a response not resolved, or wider or farther off than [propagation] admits, is flat
+    # within the burst's band
+    if lam < 3.0 * s_lam or not (b <= MAX_BANDWIDTH and abs(c - 1.0) <= MAX_CENTER_SHIFT):
         return TransducerFit(0.0, None, None, None, f[sel], p, fitted, np.ones_like(x))
-    b = float(np.sqrt(8.0 * np.log(2.0) / lam) / c)
     # B = √(8 ln 2 / λ) / c: relative errors add in quadrature (delta method)
     s_b = b * float(np.hypot(0.5 * s_lam / lam, s_c / c))
     return TransducerFit(c - 1.0, s_c, b, s_b, f[sel], p, fitted, np.exp(-lam * (x - c) ** 2))

@@ -118,13 +118,14 @@ class ClearanceGrid:
         return float(-np.partition(-(echo - d), quorum - 1)[quorum - 1])
 
     def offer(self, sensor_xy: ArrayLike, first_echo: float | None, gate: float,
-              tag: int = -1) -> Verdict:
+              tag: int = -1, scale: float = 1.0) -> Verdict:
         """The echo gate, then the update. A first echo more than `gate` above the bound of
         one of the nearest mapped echoes is dropped; one more than `gate` below the lower
         bound QUORUM of them agree on is disputed: folded in (`update` with `short`: it
         only contests the disks it shows too long, and it does not vote), not mapped; any
         other is folded in and mapped (`tag` as in `update`). Mapped echoes that as a minority
-        drop MINORITY_VETOES echoes in a row lose their votes (`unvote`)."""
+        drop MINORITY_VETOES echoes in a row lose their votes (`unvote`). `scale` as in
+        `update`."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return Verdict(first_echo, False, 0)
         rows, echo, d = self._nearest(sensor_xy)
@@ -134,7 +135,7 @@ class ClearanceGrid:
             return Verdict(None, True, 0)
         self._vetoes = {}
         short = first_echo < self.lower_bound(sensor_xy, QUORUM) - gate
-        retracted = self.update(sensor_xy, first_echo, short=short, tag=tag)
+        retracted = self.update(sensor_xy, first_echo, short=short, tag=tag, scale=scale)
         return Verdict(None if short else first_echo, False, retracted)
 
     def _note_veto(self, vetoers: NDArray[np.intp], asked: int) -> None:
@@ -164,7 +165,7 @@ class ClearanceGrid:
         self._vetoes.pop(float(self._disks[row, 6]), None)
 
     def update(self, sensor_xy: ArrayLike, first_echo: float | None,
-               short: bool = False, tag: int = -1) -> int:
+               short: bool = False, tag: int = -1, scale: float = 1.0) -> int:
         """Fold in one measurement; a missing echo (None) says nothing and is skipped.
 
         The newest `probation` disks stay on probation: a new echo that shows the echo of
@@ -177,7 +178,9 @@ class ClearanceGrid:
         too long; the next echo found too short as well confirms: the contested disks it
         shows too long are retracted. (Why each rule: see docs/decisions.md.)
         `tag` (the caller's index of the measurement) is listed in `retracted_tags` when the
-        disk is retracted. Returns the number of disks retracted."""
+        disk is retracted. `scale` ≤ 1 shrinks the disk to scale × the echo (the waves may be
+        slower than the model), while the gate and the votes keep the echo as heard. Returns
+        the number of disks retracted."""
         if first_echo is None or not np.isfinite(first_echo) or first_echo <= 0.0:
             return 0
         s = as_points(sensor_xy, "sensor_xy")[0]
@@ -206,7 +209,8 @@ class ClearanceGrid:
             self._contested = np.append(self._contested, False)
         # the disk is clipped, its vote is the echo as detected: clipped, it would pass a
         # veto on
-        heard, first_echo = first_echo, min(float(first_echo), self.upper_bound(s))
+        heard = first_echo
+        first_echo = scale * min(float(first_echo), self.upper_bound(s))
         if self._n == len(self._disks):
             self._disks = np.concatenate([self._disks, np.empty_like(self._disks)])
         self._disks[self._n] = (s[0], s[1], first_echo, heard, 0.0 if short else 1.0, tag,

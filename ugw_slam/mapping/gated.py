@@ -6,8 +6,13 @@ the edge distance is 1-Lipschitz, e(s) ≤ d*_k + |s − s_k|) before the plate 
 disputed echo reaches the mapper as "no echo". The start measurements are held back and
 offered in `start_order`. The gate's decisions are logged in the order taken, so that
 `rebuild` can redo both maps at revised sensor positions (a pose backend's smoothed
-trajectory) with the decisions as they were taken; an echo the gate later retracted, or whose
-vote it took, leaves the mapper too.
+trajectory) with the decisions as they were taken; an echo the gate later retracted, or
+whose vote it took, leaves the mapper too. While the propagation model is not yet confident,
+the bound's disks take each echo times `bound_scale` < 1 (the waves may be slower than the
+model; the gate judges the echoes as heard), except the start measurements: the robot is set
+down at least the safety margin from the edges, and they only have to let it move
+(docs/decisions.md, "online propagation"); `reheard` redoes both maps, gate included, from
+the records sensed with a new model.
 """
 
 from __future__ import annotations
@@ -29,11 +34,13 @@ FloatArray = NDArray[np.float64]
 
 class GateDecision(NamedTuple):
     """One logged decision: echo `index` (mapper order) folded into the bound as heard
-    (`echo`, `short`: disputed as too short), or (index, None, False): its vote taken."""
+    (`echo`, `short`: disputed as too short; its disk times `scale`), or (index, None,
+    False): its vote taken."""
 
     index: int
     echo: float | None
     short: bool
+    scale: float = 1.0
 
 
 class GatedMaps:
@@ -47,9 +54,12 @@ class GatedMaps:
         self.log: list[GateDecision] = []
         self.pose_index: list[int] = []          # backend pose of each mapper observation
         self.gated: list[EchoObservation] = []   # each mapper observation as the gate passed it
+        self.received: list[EchoObservation] = []   # … and as the sensor gave it
         self.rejected = 0                        # echoes dropped plus disks retracted
         self.stale = False                       # the gate took back an echo the maps hold
         self.version = 0                         # counts changes of the maps
+        self.bound_scale = 1.0                   # echo distance factor of the clearance bound
+        self.start_count = 0                     # measurements of the first hold
         self._held: list[tuple[FloatArray, EchoObservation, int]] | None = None
 
     @property
@@ -58,6 +68,11 @@ class GatedMaps:
         return self.mapper.spec
 
     # -- feeding ------------------------------------------------------------------------
+    @property
+    def holding(self) -> bool:
+        """Measurements are held back (between `hold` and `release`)."""
+        return self._held is not None
+
     def hold(self) -> None:
         """Hold the next measurements back until `release` (the start measurements)."""
         self._held = []
@@ -70,7 +85,7 @@ class GatedMaps:
         if self._held is not None:
             self._held.append((xy.copy(), obs, pose_index))
             return None
-        verdict = self._offer(xy, obs, self.mapper.count)
+        verdict = self._offer(xy, obs, self.mapper.count, self.bound_scale)
         self._map(xy, obs, verdict, pose_index)
         return verdict
 
@@ -79,21 +94,26 @@ class GatedMaps:
         too-long first echo would otherwise be the only voter on the next ones), the mapper
         gets them in the order taken. Returns their verdicts in that order."""
         held, self._held = self._held or [], None
+        if self.mapper.count == 0:
+            self.start_count = len(held)
         order = start_order([obs.first_echo for _, obs, _ in held])
         first = self.mapper.count
-        verdicts = {k: self._offer(held[k][0], held[k][1], first + k) for k in order}
+        scale = 1.0 if first == 0 else self.bound_scale
+        verdicts = {k: self._offer(held[k][0], held[k][1], first + k, scale) for k in order}
         for k, (xy, obs, pose_k) in enumerate(held):
             self._map(xy, obs, verdicts[k], pose_k)
         return [verdicts[k] for k in range(len(held))]
 
-    def _offer(self, xy: FloatArray, obs: EchoObservation, index: int) -> Verdict:
+    def _offer(self, xy: FloatArray, obs: EchoObservation, index: int,
+               scale: float) -> Verdict:
         """The echo gate on the first echo of the measurement that will be the mapper's
-        `index`-th; its decision and any vote it took are logged."""
+        `index`-th, its disk times `scale`; its decision and any vote it took are logged."""
         echo = obs.first_echo
         unvoted = len(self.clearance.unvoted_tags)
-        verdict = self.clearance.offer(xy, echo, self.config.explorer.echo_gate, tag=index)
+        verdict = self.clearance.offer(xy, echo, self.config.explorer.echo_gate, tag=index,
+                                       scale=scale)
         if echo is not None and not verdict.dropped:
-            self.log.append(GateDecision(index, float(echo), verdict.mapped is None))
+            self.log.append(GateDecision(index, float(echo), verdict.mapped is None, scale))
         for k in self.clearance.unvoted_tags[unvoted:]:
             self.log.append(GateDecision(k, None, False))
             self.stale = True
@@ -102,8 +122,8 @@ class GatedMaps:
     def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict,
              pose_index: int) -> None:
         """The mapper sees "no echo" for a first echo dropped or disputed."""
-        if verdict.mapped != obs.first_echo:
-            obs = dataclasses.replace(obs, first_echo=verdict.mapped)
+        self.received.append(obs)
+        obs = _as_gated(obs, verdict)
         self.mapper.update(xy, obs)
         self.clearance.spec = self.mapper.spec   # the layout its mask fills, maybe grown
         self.pose_index.append(pose_index)
@@ -123,23 +143,69 @@ class GatedMaps:
         if len(at) == 0 or len(at) != len(self.gated) or not self.mapper.within_reach(at):
             return False
         self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
-        for k, echo, short in self.log:
+        for k, echo, short, scale in self.log:
             if k >= len(at):   # judged, but not mapped yet when the run was interrupted
                 continue
             if echo is None:
                 self.clearance.unvote(k)
             else:
-                self.clearance.update(at[k], echo, short=short, tag=k)
-        out = {*self.clearance.retracted_tags, *self.clearance.unvoted_tags}
-        observations = [dataclasses.replace(obs, first_echo=None)
-                        if k in out and obs.first_echo is not None else obs
-                        for k, obs in enumerate(self.gated)]
-        self.mapper.rebuild(at, observations)
+                self.clearance.update(at[k], echo, short=short, tag=k, scale=scale)
+        self.mapper.rebuild(at, self._kept_echoes())
         self.clearance.spec = self.mapper.spec
         self.stale = False
         self.version += 1
         return True
 
+    def _kept_echoes(self) -> list[EchoObservation]:
+        """The gated observations, less the echoes the bound retracted or took the vote of."""
+        out = {*self.clearance.retracted_tags, *self.clearance.unvoted_tags}
+        return [dataclasses.replace(obs, first_echo=None)
+                if k in out and obs.first_echo is not None else obs
+                for k, obs in enumerate(self.gated)]
+
+    def reheard(self, observations: list[EchoObservation], bound_scale: float = 1.0) -> None:
+        """Both maps anew from `observations` (the mapped records sensed again, mapper order)
+        at the mapper's positions, through the gate with the bound taking echoes times
+        `bound_scale`: the start measurements in `start_order`, then the rest as taken."""
+        at = np.array(self.mapper.positions, dtype=float).reshape(-1, 2)
+        if len(observations) != len(at):
+            raise ValueError(f"reheard: {len(observations)} observations for {len(at)} "
+                             "mapped measurements")
+        self.bound_scale = float(bound_scale)
+        self.received = list(observations)
+        self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
+        self.log, self.rejected = [], 0
+        n0 = min(self.start_count, len(at))
+        scales = [1.0 if k < n0 else self.bound_scale for k in range(len(at))]
+        verdicts: dict[int, Verdict] = {}
+        for k in [*start_order([o.first_echo for o in observations[:n0]]),
+                  *range(n0, len(at))]:
+            verdicts[k] = self._offer(at[k], observations[k], k, scales[k])
+            self.rejected += verdicts[k].dropped + verdicts[k].retracted
+        self.gated = [_as_gated(obs, verdicts[k]) for k, obs in enumerate(observations)]
+        self.mapper.rebuild(at, self._kept_echoes())
+        self.clearance.spec = self.mapper.spec
+        self.stale = False
+        self.version += 1
+
+    def bound_scale_at(self, point: ArrayLike) -> float:
+        """The bound's echo scale that holds at `point`: 1 within the start measurements'
+        disks (they enter it unscaled), else `bound_scale`."""
+        p = np.asarray(point, dtype=float).reshape(2)
+        for k in range(min(self.start_count, len(self.received))):
+            echo = self.received[k].first_echo
+            if echo is not None and np.hypot(*(p - self.mapper.positions[k])) <= echo:
+                return 1.0
+        return self.bound_scale
+
     def unknown(self, threshold: float) -> NDArray[np.bool_]:
         """Cells neither labelled in-plate nor known to be outside."""
         return ~self.mapper.in_plate & (self.mapper.probability <= threshold)
+
+
+def _as_gated(obs: EchoObservation, verdict: Verdict) -> EchoObservation:
+    """`obs` as the mapper gets it: "no echo" when the gate dropped or disputed the first
+    echo."""
+    if verdict.mapped != obs.first_echo:
+        obs = dataclasses.replace(obs, first_echo=verdict.mapped)
+    return obs

@@ -1,0 +1,128 @@
+"""Online estimation of the propagation model during an exploration (OnlinePropagation).
+
+The maps heard again with the same echoes are the maps; the conservative clearance bound
+scales the echoes; the confidence rules refuse what they must; and an exploration on a plate
+whose waves are 10 % slower than the stated model ends with the model, the maps and the
+plate estimate of the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from explorer.sim.run import build, result_of, run_exploration
+from ugw_slam.core.config import Config
+from ugw_slam.estimation.calibration import a0_group_velocity
+from ugw_slam.estimation.online import AGREEMENT, MIN_PATH, OnlinePropagation
+from ugw_slam.evaluation.trajectory import max_corner_error
+from ugw_slam.physics.propagation import PropagationParams
+
+#: a small plate so that a whole exploration takes a few seconds (as in test_loop.py)
+SMALL = {"plate.width": 0.8, "plate.height": 0.6, "explorer.start_x": 0.3,
+         "explorer.start_y": 0.3, "seed": 2}
+#: the done-means mismatch of the issue: waves 8 % slower, plate 5.2 mm for a stated 6 mm
+MISMATCH = {"simulation.velocity_scale": 0.92, "simulation.thickness": 0.0052,
+            "propagation.online": True}
+
+
+def _maps_state(maps):
+    m = maps.mapper
+    return (m.probability.copy(), m.in_plate.copy(), m.radius.copy(),
+            maps.clearance.clearance(np.array(m.positions)).copy())
+
+
+def test_the_maps_heard_again_with_the_same_echoes_are_the_same_maps():
+    """The gate heard again makes the decisions it logged (one echo rejected here)."""
+    cfg = Config().replace(**{**SMALL, "explorer.max_distance": 0.6})
+    run = build(cfg)
+    run.explorer.run()
+    maps = run.maps
+    assert maps.mapper.count > 20 and maps.start_count == 3
+    rejected = maps.rejected
+    assert maps.rebuild(np.array(maps.mapper.positions))   # the logged gate, replayed
+    before = _maps_state(maps)
+    maps.reheard(list(maps.received))                        # the gate itself, again
+    assert maps.rejected == rejected
+    for a, b in zip(before, _maps_state(maps), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_conservative_bound_takes_the_echoes_times_its_scale_but_the_start():
+    cfg = Config().replace(**{**SMALL, "explorer.max_distance": 0.6})
+    run = build(cfg)
+    run.explorer.run()
+    maps = run.maps
+    at = np.array(maps.mapper.positions)
+    full = maps.clearance.clearance(at)
+    k_full = maps.clearance.mask(0.0)
+    maps.reheard(list(maps.received), bound_scale=0.85)
+    scaled = maps.clearance.clearance(at)
+    assert maps.bound_scale == 0.85
+    echoes = np.array([o.first_echo for o in maps.received], dtype=float)
+    later = np.array(sorted(d.index for d in maps.log
+                            if d.echo is not None and d.index >= maps.start_count))
+    assert len(later) > 20 and all(d.scale == 0.85 for d in maps.log if d.index in later)
+    # the bound is the hull of the disks: at the position of an echo the gate let in it is
+    # at least its disk (echo·scale − tolerance), and scaled never above the unscaled one
+    tol = cfg.explorer.echo_tolerance
+    assert np.all(scaled[later] >= 0.85 * echoes[later] - tol - 1e-9)
+    assert np.all(scaled <= full + 1e-9)
+    k_scaled = maps.clearance.mask(0.0)
+    assert not np.any(k_scaled & ~k_full)
+    assert np.count_nonzero(k_scaled) < 0.9 * np.count_nonzero(k_full)
+    # the start measurements are heard at the model's distances (the robot was set down
+    # at least the safety margin from the edges)
+    np.testing.assert_allclose(scaled[0], echoes[0] - tol, atol=0.01)
+
+
+def test_confidence_rules():
+    online = OnlinePropagation(Config())
+    cg = online.stated_cg
+    assert online.bound_scale == pytest.approx(0.85)
+    assert "σ(c_g)" in online._judge(cg, 0.02 * cg)
+    assert "outside ±15 %" in online._judge(0.8 * cg, 0.001 * cg)
+    assert "waits" in online._judge(0.95 * cg, 0.002 * cg)   # the first plausible one
+    assert "differs" in online._judge(0.95 * cg * (1 + 1.5 * AGREEMENT[1]), 0.002 * cg)
+    online._previous = (0.95 * cg, 0.002 * cg)
+    assert online._judge(0.95 * cg * (1 + 0.5 * AGREEMENT[0]), 0.002 * cg) == ""
+
+
+def test_a_path_too_short_leaves_the_bound_conservative():
+    cfg = Config().replace(**{**SMALL, "propagation.online_first": 8})
+    online = OnlinePropagation(cfg)
+    z = np.zeros(online.n_samples)
+    for _ in range(8):
+        online.mapped(z)
+    assert online.due()
+    xy = np.column_stack([np.linspace(0.3, 0.3 + 0.8 * MIN_PATH, 8), np.full(8, 0.3)])
+    assert online.revise(xy) is None
+    assert online.bound_scale == pytest.approx(0.85) and not online.due()
+    assert online.history[-1].note.startswith("path 0.40 m")
+
+
+def test_exploring_a_mismatched_plate_learns_its_model():
+    """Waves 8 % slower on a 5.2 mm plate that states 6 mm (A0 group velocity 10.1 % below
+    the stated one): the run ends with c_g within 1 % of the truth, the sensor never within
+    5 cm of an edge, and every corner within 1.5 cm (tuning seed 3)."""
+    cfg = Config().replace(**{**MISMATCH, "seed": 3})
+    result = run_exploration(cfg)
+    true = a0_group_velocity(cfg, PropagationParams(0.92, 0.0052))
+    p = result.propagation
+    assert p is not None and p["online"]["bound_scale"] == 1.0
+    assert abs(p["a0_group_velocity_m_s"] / true - 1.0) < 0.01
+    assert any(c["revised"] and c["note"] == "model changed"
+               for c in p["online"]["checkpoints"])
+    assert result.coverage[-1] >= 0.8 and result.min_edge_distance_m >= 0.05
+    assert max_corner_error(result.plate_estimate, result.plate_true) <= 0.015
+    assert result.to_json()["propagation"]["online"]["records_mapped"] == result.steps
+
+
+def test_a_pose_backend_keeps_the_stated_model_and_says_why():
+    """Positions smoothed on the echoes cannot calibrate the echoes' scale: with the factor
+    graph the run keeps the stated model and result.json says so."""
+    cfg = Config().replace(**{**SMALL, "backend.kind": "factor-graph",
+                              "explorer.max_distance": 0.2, "propagation.online": True})
+    run = build(cfg)
+    assert run.propagation is None and run.maps.bound_scale == 1.0
+    result = result_of(run, run.explorer.run())
+    assert "needs a tracker" in result.to_json()["propagation"]["online"]["skipped_because"]
