@@ -168,6 +168,29 @@ def test_fit_scale_recovers_the_distance_scale_and_the_lines() -> None:
     assert err < 0.003
 
 
+def test_fit_scale_leaves_out_the_corner_echoes() -> None:
+    """Near a corner the next echo is often the corner's: its distance follows the motion
+    more slowly than an edge's and, fitted as an edge, biases k (measured: +2 to +5 % on a
+    0.8 × 0.6 m plate). Here every next echo within 5 cm of its corner distance is the
+    corner's: fitted as an edge k came out 0.9467 for 0.95; left out, 0.9504."""
+    rng = np.random.default_rng(11)
+    plate = Plate.rectangle(0.8, 0.6)
+    r, theta = plate.lines
+    xy = rng.uniform([0.12, 0.12], [0.68, 0.48], (400, 2))
+    d = np.sort(plate.edge_distances(xy), axis=1)[:, :2]
+    corner = np.hypot(*(xy[:, None, :] - plate.corners[None]).transpose(2, 0, 1)).min(axis=1)
+    from_corner = corner - d[:, 1] < 0.05
+    d[from_corner, 1] = corner[from_corner]
+    k = 0.95
+    meas = d / k + rng.normal(0.0, 0.001, d.shape)
+    theta0 = float(np.mod(theta[0], np.pi / 2))
+    order = np.argsort(np.mod(theta - theta0 + 0.1, 2 * np.pi))   # sides θ0 + kπ/2
+    fit = fit_scale(xy, [tuple(row) for row in meas], theta0, r[order] + 0.01, min_echo=0.0)
+    assert abs(fit.scale - k) < 0.001
+    left_out = 2 * len(xy) - len(fit.measured)
+    assert 0.9 * from_corner.sum() <= left_out <= 1.1 * from_corner.sum()
+
+
 def test_fit_scale_refuses_a_path_without_motion() -> None:
     xy = np.tile([[0.5, 0.4]], (40, 1))
     echoes = [(0.4, 0.5)] * 40

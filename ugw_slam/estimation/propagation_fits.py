@@ -217,22 +217,34 @@ def fit_scale(sensor_xy: FloatArray, echoes: list[tuple[float, ...]], theta0: fl
                                f"(need {MIN_ECHOES})")
     p, dm = sensor_xy[index[use]], d[use]
     q = np.concatenate([[theta0], r, [scale]])
-    rows = np.arange(len(dm))
 
     def predicted(q: FloatArray) -> FloatArray:
         th = q[0] + np.arange(4) * (np.pi / 2)
         return (q[1:5][None, :] - p @ np.stack([np.cos(th), np.sin(th)])) / q[5]
 
+    def corner_distances(q: FloatArray) -> FloatArray:
+        th = q[0] + np.arange(4) * (np.pi / 2)
+        n = np.stack([np.cos(th), np.sin(th)], axis=1)              # (4, 2) outward normals
+        corners = np.array([np.linalg.solve(n[[a, (a + 1) % 4]], q[1:5][[a, (a + 1) % 4]])
+                            for a in range(4)])
+        return np.hypot(*(p[:, None, :] - corners[None]).transpose(2, 0, 1)) / q[5]
+
     for _ in range(3):
-        edge = np.argmin(np.abs(predicted(q) - dm[:, None]), axis=1)
+        lines = predicted(q)
+        edge = np.argmin(np.abs(lines - dm[:, None]), axis=1)
+        # an echo nearer a corner's distance than its line's is the corner (its distance
+        # follows the motion more slowly: it would bias k upwards); it is left out
+        rows = np.flatnonzero(np.abs(lines[np.arange(len(dm)), edge] - dm)
+                              <= np.abs(corner_distances(q) - dm[:, None]).min(axis=1))
+        edge = edge[rows]
         # only the lines some echo is associated with are free (a short path may hear two)
         free = np.concatenate([[0], 1 + np.unique(edge), [5]])
 
         def residual(x: FloatArray, edge: NDArray = edge, free: NDArray = free,
-                     q: FloatArray = q) -> FloatArray:
+                     q: FloatArray = q, rows: NDArray = rows) -> FloatArray:
             full = q.copy()
             full[free] = x
-            return dm - predicted(full)[rows, edge]
+            return dm[rows] - predicted(full)[rows, edge]
 
         sol = least_squares(residual, q[free], loss="soft_l1", f_scale=ECHO_SCALE,
                             x_scale="jac")
@@ -248,7 +260,8 @@ def fit_scale(sensor_xy: FloatArray, echoes: list[tuple[float, ...]], theta0: fl
     res = sol.fun
     inl = np.abs(res) < 3 * ECHO_SCALE
     pred = predicted(q)[rows, edge]
-    return ScaleFit(float(q[5]), sigma, float(q[0]), q[1:5].copy(), index[use], edge, dm, pred,
+    return ScaleFit(float(q[5]), sigma, float(q[0]), q[1:5].copy(), index[use][rows], edge,
+                    dm[rows], pred,
                     float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("nan"))
 
 
