@@ -3,7 +3,9 @@
 The labelled region is a union of disks around past sensor positions and is not convex, so a
 motion goes straight when every cell along the segment is safe, and otherwise follows the
 shortest 8-connected path through safe cells (Dijkstra with scipy.sparse.csgraph on a grid
-coarsened by an integer factor), shortened by line-of-sight.
+coarsened by an integer factor), shortened by line-of-sight. When that shortening can only
+end in one straight move to the reachable cell nearest the goal, the move is given without
+the search (`_straight_to_nearest`, the same path).
 
 On top of the in-plate label, `ClearanceGrid` (ugw_slam.mapping.clearance) keeps a lower
 bound of the distance to the true edge that follows from the first echoes alone (the convex
@@ -14,12 +16,13 @@ overestimated, while the radius grid (ρ) keeps the goals themselves away from t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ugw_slam.core.errors import GeometryError
@@ -28,6 +31,8 @@ from ugw_slam.mapping.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+#: the safe cells as a grid, or as a test of cells (rows, cols) inside the grid
+SafeCells = BoolArray | Callable[[NDArray[np.intp], NDArray[np.intp]], BoolArray]
 
 
 def safe_cells(in_plate: BoolArray, clearance_ok: BoolArray | None = None) -> BoolArray:
@@ -42,18 +47,26 @@ def safe_cells(in_plate: BoolArray, clearance_ok: BoolArray | None = None) -> Bo
     return safe
 
 
-def _lookup(safe: BoolArray, spec: GridSpec, pts: FloatArray) -> BoolArray:
+def _lookup(safe: SafeCells, spec: GridSpec, pts: FloatArray) -> BoolArray:
+    """Is the cell holding each point safe (False off the grid)?"""
     j = np.floor((pts[..., 0] - spec.origin[0]) / spec.cell).astype(np.intp)
     i = np.floor((pts[..., 1] - spec.origin[1]) / spec.cell).astype(np.intp)
     ny, nx = spec.shape
     inside = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
+    if not isinstance(safe, np.ndarray):
+        out = np.zeros(inside.shape, dtype=bool)
+        out[inside] = safe(i[inside], j[inside])
+        return out
     return inside & safe[np.clip(i, 0, ny - 1), np.clip(j, 0, nx - 1)]
 
 
-def _segments_clear(safe: BoolArray, spec: GridSpec, a: FloatArray, b: FloatArray) -> BoolArray:
-    """For segments a[k] → b[k] (both (K, 2)): is every sample (spacing ≤ cell/4) safe?"""
+def _segments_clear(safe: SafeCells, spec: GridSpec, a: FloatArray, b: FloatArray,
+                    samples: int | None = None) -> BoolArray:
+    """For segments a[k] → b[k] (both (K, 2)): is every sample (spacing ≤ cell/4 on the
+    longest, or `samples` per segment) safe?"""
     length = np.hypot(*(b - a).T)
-    n = int(np.ceil(length.max(initial=0.0) / (0.25 * spec.cell))) + 2
+    n = (int(np.ceil(length.max(initial=0.0) / (0.25 * spec.cell))) + 2 if samples is None
+         else samples)
     t = np.linspace(0.0, 1.0, n)
     pts = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]
     return _lookup(safe, spec, pts).all(axis=1)
@@ -65,8 +78,8 @@ def segment_clear(safe: BoolArray, spec: GridSpec, a: ArrayLike, b: ArrayLike) -
     return bool(_segments_clear(safe, spec, pa, pb)[0])
 
 
-def path_clear(safe: BoolArray, spec: GridSpec, waypoints: ArrayLike) -> bool:
-    """True when the whole polyline stays in safe cells."""
+def path_clear(safe: SafeCells, spec: GridSpec, waypoints: ArrayLike) -> bool:
+    """True when the whole polyline stays in safe cells (a grid, or a test of cells)."""
     w = as_points(waypoints, "waypoints")
     if len(w) < 2:
         return bool(_lookup(safe, spec, w).all())
@@ -97,7 +110,8 @@ class ReachMap:
         s = as_points(start, "start")[0]
         si, sj = spec.index(s)
         self.spec, self.start = spec, (int(si[0]), int(sj[0]))
-        rows, cols = np.nonzero(safe if cover is None else (safe | cover))
+        both = safe if cover is None else (safe | cover)
+        rows, cols = np.flatnonzero(both.any(axis=1)), np.flatnonzero(both.any(axis=0))
         self.box = (int(min(rows.min(initial=si[0]), si[0])),
                     int(max(rows.max(initial=si[0]), si[0])) + 1,
                     int(min(cols.min(initial=sj[0]), sj[0])),
@@ -107,7 +121,8 @@ class ReachMap:
         block[si[0] - r0, sj[0] - c0] = True
         labels, _ = ndimage.label(block, structure=np.ones((3, 3), dtype=bool))
         reach = labels == labels[si[0] - r0, sj[0] - c0]
-        _, (self._ni, self._nj) = ndimage.distance_transform_edt(~reach, return_indices=True)
+        self._ni, self._nj = ndimage.distance_transform_edt(~reach, return_distances=False,
+                                                            return_indices=True)
 
     def covers(self, points: FloatArray) -> bool:
         pi, pj = self.spec.index(points)
@@ -162,7 +177,30 @@ def approachable(safe: BoolArray, spec: GridSpec, start: ArrayLike, points: Arra
     return np.hypot(*(pts - s).T) - gap >= step
 
 
-_NEIGHBOURS = ((0, 1, 1.0), (1, 0, 1.0), (1, 1, np.sqrt(2.0)), (1, -1, np.sqrt(2.0)))
+#: the neighbours (Δrow, Δcol, length in cells) a node links to, in increasing node order
+_NEIGHBOURS = ((0, 1, 1.0), (1, -1, np.sqrt(2.0)), (1, 0, 1.0), (1, 1, np.sqrt(2.0)))
+
+
+def _grid_graph(coarse: BoolArray, cell: float
+                ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], csr_matrix]:
+    """The 8-connected graph of the True cells of `coarse`: node ids (−1 elsewhere), the
+    nodes' rows and columns, and the links from each node to its later neighbours (length
+    in metres) as a CSR matrix with sorted columns, row by row (no COO sort needed)."""
+    cy, cx = coarse.shape
+    ids = np.full(coarse.shape, -1, dtype=np.intp)
+    nodes_i, nodes_j = np.nonzero(coarse)
+    n = nodes_i.size
+    ids[nodes_i, nodes_j] = np.arange(n)
+    padded = np.full((cy + 1, cx + 2), -1, dtype=np.intp)
+    padded[:cy, 1:cx + 1] = ids
+    later = np.stack([padded[nodes_i + di, nodes_j + 1 + dj] for di, dj, _ in _NEIGHBOURS],
+                     axis=1)                                              # (n, 4)
+    linked = later >= 0
+    lengths = np.array([w * cell for _, _, w in _NEIGHBOURS])
+    indptr = np.concatenate([[0], np.cumsum(np.count_nonzero(linked, axis=1))])
+    graph = csr_matrix((np.broadcast_to(lengths, later.shape)[linked], later[linked], indptr),
+                       shape=(n, n))
+    return ids, nodes_i, nodes_j, graph
 
 
 def _coarse_safe(safe: BoolArray, factor: int) -> BoolArray:
@@ -171,7 +209,11 @@ def _coarse_safe(safe: BoolArray, factor: int) -> BoolArray:
     cy, cx = -(-ny // factor), -(-nx // factor)
     padded = np.zeros((cy * factor, cx * factor), dtype=bool)
     padded[:ny, :nx] = safe
-    return padded.reshape(cy, factor, cx, factor).all(axis=(1, 3))
+    coarse = padded[::factor, ::factor].copy()
+    for a in range(factor):                # the AND of the factor² offsets, one at a time
+        for b in range(factor):
+            coarse &= padded[a::factor, b::factor]
+    return coarse
 
 
 def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike,
@@ -202,20 +244,10 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     si = min(max(int((s[1] - spec.origin[1]) // cell), 0), cy - 1)
     sj = min(max(int((s[0] - spec.origin[0]) // cell), 0), cx - 1)
     coarse[si, sj] = True  # the sensor's own cell is always a node
-    ids = np.full(coarse.shape, -1, dtype=np.intp)
-    nodes_i, nodes_j = np.nonzero(coarse)
-    ids[nodes_i, nodes_j] = np.arange(nodes_i.size)
-    src, dst, wts = [], [], []
-    for di, dj, w in _NEIGHBOURS:
-        a = ids[0:cy - di, max(-dj, 0):cx - max(dj, 0)]
-        b = ids[di:cy, max(dj, 0):cx - max(-dj, 0)]
-        ok = (a >= 0) & (b >= 0)
-        src.append(a[ok])
-        dst.append(b[ok])
-        wts.append(np.full(int(ok.sum()), w * cell))
-    n = nodes_i.size
-    graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
-                       shape=(n, n)).tocsr()
+    direct = _straight_to_nearest(safe, spec, coarse, (si, sj), cell, s, g)
+    if direct is not None:
+        return direct
+    ids, nodes_i, nodes_j, graph = _grid_graph(coarse, cell)
     start_id = int(ids[si, sj])
     dist, pred = dijkstra(graph, directed=False, indices=start_id, return_predecessors=True)
     centres = np.column_stack([spec.origin[0] + (nodes_j + 0.5) * cell,
@@ -239,6 +271,59 @@ def plan_path(safe: BoolArray, spec: GridSpec, start: ArrayLike, goal: ArrayLike
     return Path(_shorten(safe, spec, pts), reaches)
 
 
+def _cells_near(spec: GridSpec, a: FloatArray, b: FloatArray, eps: float = 1e-9
+                ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Rows and columns of every cell holding a point within `eps` (on each axis) of the
+    segment a → b: the cells each of the four copies of it shifted by (±eps, ±eps) crosses
+    (at and between its grid-line crossings), which hold its ends' eps-squares too."""
+    origin = np.asarray(spec.origin, dtype=float)
+    g0, g1 = (a - origin) / spec.cell, (b - origin) / spec.cell        # in cells
+    e = eps / spec.cell
+    rows, cols = [], []
+    for shift in ((-e, -e), (-e, e), (e, -e), (e, e)):
+        p0, d = g0 + shift, g1 - g0
+        ts = [np.array([0.0, 1.0])]
+        for axis in (0, 1):
+            if d[axis] != 0.0:
+                lo, hi = sorted((p0[axis], p0[axis] + d[axis]))
+                ts.append((np.arange(np.ceil(lo), np.floor(hi) + 1.0) - p0[axis]) / d[axis])
+        t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+        at = p0 + np.concatenate([t, 0.5 * (t[:-1] + t[1:])])[:, None] * d
+        cols.append(np.floor(at[:, 0]).astype(np.intp))
+        rows.append(np.floor(at[:, 1]).astype(np.intp))
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def _surely_clear(safe: BoolArray, spec: GridSpec, a: FloatArray, b: FloatArray) -> bool:
+    """Every cell near the segment a → b (`_cells_near`) is in the grid and safe: then every
+    sample `_segments_clear` takes on it, at any spacing, is safe."""
+    rows, cols = _cells_near(spec, a, b)
+    ny, nx = spec.shape
+    inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
+    return bool(inside.all() and safe[rows, cols].all())
+
+
+def _straight_to_nearest(safe: BoolArray, spec: GridSpec, coarse: BoolArray,
+                         start: tuple[int, int], cell: float, s: FloatArray, g: FloatArray
+                         ) -> Path | None:
+    """`plan_path`'s answer without the search when it is one straight move: the search's
+    target is the coarse cell of the start's component (its reachable set) nearest to g
+    (first in row order), and when g is not safely reachable from the target's centre and
+    the segment s → centre is clear at any spacing (`_surely_clear`), the shortening keeps
+    that segment alone whatever chain the search found. None when that does not hold."""
+    labels, _ = ndimage.label(coarse, structure=np.ones((3, 3), dtype=bool))
+    ci, cj = np.nonzero(labels == labels[start])
+    centres = np.column_stack([spec.origin[0] + (cj + 0.5) * cell,
+                               spec.origin[1] + (ci + 0.5) * cell])
+    k = int(np.argmin(np.round(np.hypot(*(centres - g).T), 9)))
+    if (ci[k], cj[k]) == start:
+        return None
+    end = centres[k]
+    if segment_clear(safe, spec, end, g) or not _surely_clear(safe, spec, s, end):
+        return None
+    return Path(np.vstack([s, end]), False)
+
+
 def _straight_prefix(safe: BoolArray, spec: GridSpec, s: FloatArray, g: FloatArray,
                      tail: float) -> Path | None:
     """The straight path when the segment s → g is clear, or, when it leaves the safe cells
@@ -259,12 +344,24 @@ def _straight_prefix(safe: BoolArray, spec: GridSpec, s: FloatArray, g: FloatArr
 
 
 def _shorten(safe: BoolArray, spec: GridSpec, pts: FloatArray) -> FloatArray:
-    """Line-of-sight shortening: from each kept vertex jump to the farthest visible one."""
+    """Line-of-sight shortening: from each kept vertex jump to the farthest visible one.
+
+    The later vertices are tried farthest first, in batches that double, until one is
+    visible; every segment is sampled as when all later vertices are tested at once (the
+    spacing follows the longest of them), so the same vertex is found."""
     keep = [0]
     while keep[-1] < len(pts) - 1:
         i = keep[-1]
         later = pts[i + 1:]
-        visible = _segments_clear(safe, spec, np.repeat(pts[i:i + 1], len(later), 0), later)
-        visible[0] = True  # consecutive path vertices are connected by construction
-        keep.append(i + 1 + int(np.flatnonzero(visible).max()))
+        n = int(np.ceil(np.hypot(*(later - pts[i]).T).max() / (0.25 * spec.cell))) + 2
+        end, size, jump = len(later), 1, 0   # consecutive vertices are connected: 0 at worst
+        while end > 1:
+            start = max(end - size, 1)
+            visible = _segments_clear(safe, spec, np.repeat(pts[i:i + 1], end - start, 0),
+                                      later[start:end], samples=n)
+            if visible.any():
+                jump = start + int(np.flatnonzero(visible).max())
+                break
+            end, size = start, 2 * size
+        keep.append(i + 1 + jump)
     return pts[keep]

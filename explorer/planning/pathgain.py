@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from explorer.planning.strategies import STRATEGIES, PlanningContext, Strategy, utilities
+from explorer.planning.sweep import swept_cells
 from explorer.planning.utility import argmax_random_tie
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate
@@ -31,6 +32,9 @@ from ugw_slam.mapping.grid import GridSpec, block
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: path × cell values handled at once by `_mean_distance_left`
+ROW_BLOCK = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -68,11 +72,10 @@ def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int 
     cols = j0 + np.arange(wb * pool)
     xs = spec.origin[0] + (cols + 0.5) * spec.cell
     ys = spec.origin[1] + (rows + 0.5) * spec.cell
-    p = np.full((hb * pool, wb * pool), -1.0)
-    p[:i1 - i0, :j1 - j0] = block(prob, (i0, i1), (j0, j1), 0.5)   # beyond the grid: unknown
-    gx, gy = np.meshgrid(xs, ys)
-    inside = plate.contains(np.column_stack([gx.ravel(), gy.ravel()])).reshape(p.shape)
-    weight = (p >= covered_below * (1.0 - 1e-6)) & (p <= outside_above) & inside
+    p = block(prob, (i0, i1), (j0, j1), 0.5)                       # beyond the grid: unknown
+    weight = np.zeros((hb * pool, wb * pool), dtype=bool)
+    weight[:i1 - i0, :j1 - j0] = ((p >= covered_below * (1.0 - 1e-6)) & (p <= outside_above)
+                                  & _inside(plate, xs[:j1 - j0], ys[:i1 - i0]))
     counts = weight.reshape(hb, pool, wb, pool).sum(axis=(1, 3)).ravel()
     bx = xs.reshape(wb, pool).mean(axis=1)
     by = ys.reshape(hb, pool).mean(axis=1)
@@ -82,63 +85,24 @@ def gain_cells(probability: FloatArray, spec: GridSpec, plate: Plate, pool: int 
     return GainCells(xy, counts[keep] * spec.cell**2)
 
 
+def _inside(plate: Plate, xs: FloatArray, ys: FloatArray) -> BoolArray:
+    """`plate.contains` at the grid points (xs[j], ys[i]), (Y, X): every edge's signed
+    distance r_k − (x cos θ_k + y sin θ_k) ≥ 0, with the products taken once per column
+    and row (the same numbers, so the same answer)."""
+    r, theta = plate.lines
+    c, s = np.cos(theta), np.sin(theta)
+    inside = np.ones((len(ys), len(xs)), dtype=bool)
+    for k in range(len(r)):
+        inside &= r[k] - ((xs * c[k])[None, :] + (ys * s[k])[:, None]) >= 0.0
+    return inside
+
+
 def block_side(plate: Plate, cell: float, pool: int, max_blocks: int) -> int:
     """Cells per side of a gain block: `pool`, or more when M̂'s bounding box would hold
     over `max_blocks` blocks, so that the gain costs about the same on any plate."""
     x0, y0, x1, y1 = plate.bounds
     cells = max(x1 - x0, 0.0) * max(y1 - y0, 0.0) / cell**2
     return max(pool, int(np.ceil(np.sqrt(cells / max(max_blocks, 1)))))
-
-
-def swept_cells(cells: FloatArray, starts: FloatArray, ends: FloatArray, plate: Plate,
-                step: float, shrink: float, covered: BoolArray | None = None,
-                first_sample: bool = False, max_length: FloatArray | None = None,
-                max_samples: int | None = None) -> BoolArray:
-    """Union of the expected measurement disks along straight paths (the indicator in A).
-
-    For each path k (starts[k] → ends[k]) and sample q_m every `step` (the end included,
-    the start only with `first_sample`), the disk of radius max(D_M̂(q_m) − shrink, 0) is
-    OR-ed into row k of the (K, C) mask `covered` (zeros when None) and returned. With
-    `max_length` (K,), path k ends after that length (the travel budget); with
-    `max_samples`, a path longer than that many steps is sampled at length/max_samples.
-    """
-    a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
-    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 2:
-        raise GeometryError(f"paths: starts {a.shape} and ends {b.shape} must both be (K, 2)")
-    if not (np.isfinite(step) and step > 0):
-        raise GeometryError(f"step: must be positive, got {step!r}")
-    out = (np.zeros((len(a), len(cells)), dtype=bool) if covered is None
-           else covered.copy())
-    if len(a) == 0 or len(cells) == 0:
-        return out
-    full = np.hypot(*(b - a).T)
-    length = full if max_length is None else np.minimum(full, np.maximum(max_length, 0.0))
-    steps = np.full(len(a), float(step))
-    if max_samples is not None:
-        steps = np.maximum(steps, length / max(int(max_samples), 1))
-    n = max(int(np.ceil((length / steps).max())), 1)
-    safe_len = np.where(full > 0, full, 1.0)
-    order = np.argsort(cells[:, 0], kind="stable")      # cells by x: a sample's disks touch
-    xs, sorted_cells = cells[order, 0], cells[order]     # only the slice between their ends
-    covered_sorted = out[:, order]
-    for m in range(0 if first_sample else 1, n + 1):
-        # a path whose end was sampled already would OR the same disk again
-        k = np.flatnonzero((m - 1) * steps < length) if m > 0 else np.arange(len(a))
-        if k.size == 0:
-            break
-        t = np.minimum(m * steps[k], length[k]) / safe_len[k]
-        q = a[k] + t[:, None] * (b[k] - a[k])                              # (K', 2)
-        r = np.maximum(plate.signed_distance(q) - shrink, 0.0)            # (K',)
-        c0 = int(np.searchsorted(xs, (q[:, 0] - r).min() - 1e-9, side="left"))
-        c1 = int(np.searchsorted(xs, (q[:, 0] + r).max() + 1e-9, side="right"))
-        if c1 <= c0:
-            continue
-        part = sorted_cells[c0:c1]
-        d2 = ((part[None, :, 0] - q[:, 0, None]) ** 2
-              + (part[None, :, 1] - q[:, 1, None]) ** 2)                  # (K', C')
-        covered_sorted[k, c0:c1] |= d2 <= (r * r)[:, None]
-    out[:, order] = covered_sorted
-    return out
 
 
 def lookahead_points(plate: Plate, clearance: float, spacing: float) -> FloatArray:
@@ -154,12 +118,21 @@ def lookahead_points(plate: Plate, clearance: float, spacing: float) -> FloatArr
 
 
 def _mean_distance_left(cells: GainCells, covered: BoolArray, ends: FloatArray) -> FloatArray:
-    """D_go: area-weighted mean distance from each path end to the area it leaves unlabelled."""
-    left = np.where(covered, 0.0, cells.area[None, :])                   # (P, C)
-    dist = np.hypot(cells.xy[None, :, 0] - ends[:, 0, None],
-                    cells.xy[None, :, 1] - ends[:, 1, None])
-    total = left.sum(axis=1)
-    return np.where(total > 0, (left * dist).sum(axis=1) / np.maximum(total, 1e-12), 0.0)
+    """D_go: area-weighted mean distance from each path end to the area it leaves unlabelled
+    (the weighted distances a_c·|c − end| taken once per distinct end: many paths end at one
+    lattice point; the paths in blocks of rows that stay in the cache)."""
+    at, again = np.unique(ends, axis=0, return_inverse=True)
+    weighted = cells.area[None, :] * np.hypot(cells.xy[None, :, 0] - at[:, 0, None],
+                                              cells.xy[None, :, 1] - at[:, 1, None])
+    again = again.ravel()
+    out = np.zeros(len(ends))
+    rows = max(ROW_BLOCK // max(len(cells.area), 1), 1)
+    for s in range(0, len(ends), rows):
+        part = covered[s:s + rows]
+        total = np.where(part, 0.0, cells.area[None, :]).sum(axis=1)          # (rows,)
+        near = np.where(part, 0.0, weighted[again[s:s + rows]]).sum(axis=1)
+        out[s:s + rows] = np.where(total > 0, near / np.maximum(total, 1e-12), 0.0)
+    return out
 
 
 def ambiguous_axes(plate: Plate, s: FloatArray, tolerance: float) -> FloatArray:

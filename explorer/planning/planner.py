@@ -230,8 +230,24 @@ class FrontierPlanner:
             return reach.gap(points)
         return reach_gap(self.safe(sensor_xy), self.spec, sensor_xy, points)
 
+    def _safe_at(self, rows: NDArray[np.intp], cols: NDArray[np.intp]) -> BoolArray:
+        """`_base` at the cells (rows, cols) alone: in-plate and clear by the echo bound."""
+        in_plate = self.maps.mapper.in_plate[rows, cols]
+        return in_plate & self.maps.clearance.mask_at(self.margin, rows, cols)
+
     def path_clear(self, sensor_xy: FloatArray, waypoints: list[FloatArray]) -> bool:
-        return path_clear(self.safe(sensor_xy), self.spec, [sensor_xy, *waypoints])
+        """Does the path from the sensor stay in the cells it may cross (`safe`)? Unless the
+        safe cells are at hand or the sensor needs its way back into them, only the cells
+        along the path are tested (after every measurement: the grids need not be built)."""
+        points = [sensor_xy, *waypoints]
+        if self._safe is None or self._safe[0] != (self.maps.version, self.margin):
+            spec = self.spec
+            if not spec.contains(sensor_xy[None, :])[0]:
+                return path_clear(self._safe_at, spec, points)
+            i, j = spec.index(sensor_xy)
+            if self._safe_at(i, j)[0]:
+                return path_clear(self._safe_at, spec, points)
+        return path_clear(self.safe(sensor_xy), self.spec, points)
 
     # -- goals ----------------------------------------------------------------------------
     def replan(self, sensor_xy: FloatArray, heading: float | None) -> Plan | str:

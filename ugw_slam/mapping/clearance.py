@@ -231,6 +231,20 @@ class ClearanceGrid:
         p = as_points(points, "points")
         return (self.support[None, :] - p @ self.normals.T).min(axis=1)
 
+    def _spans(self, margin: float, rows: NDArray[np.intp]
+               ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Per grid row: the x range [x_l, x_r] of the cell centres of `mask(margin)` and
+        whether the row holds any, from the half-planes x·n(θ) ≤ h(θ) − margin − cell/√2."""
+        spec = self.spec
+        b0 = self.support - (margin + spec.cell / np.sqrt(2.0))
+        ys = spec.origin[1] + (rows + 0.5) * spec.cell
+        c, sn = self.normals[:, 0], self.normals[:, 1]
+        b = b0[None, :] - ys[:, None] * sn[None, :]                     # (ny, n_theta)
+        right, left, flat = c > 1e-9, c < -1e-9, np.abs(c) <= 1e-9
+        xr = (b[:, right] / c[right]).min(axis=1)
+        xl = (b[:, left] / c[left]).max(axis=1)
+        return xl, xr, (b[:, flat] >= 0.0).all(axis=1) & (xl <= xr)
+
     def mask(self, margin: float, within: BoolArray | None = None) -> BoolArray:
         """Cells whose every point has c ≥ margin: centres inside K shrunk by margin + cell/√2,
         a convex polygon filled row by row from its half-planes x·n(θ) ≤ h(θ) − margin'.
@@ -246,14 +260,7 @@ class ClearanceGrid:
             if rows.size == 0:
                 return out
             r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-        b0 = self.support - (margin + spec.cell / np.sqrt(2.0))
-        ys = spec.origin[1] + (np.arange(r0, r1) + 0.5) * spec.cell
-        c, sn = self.normals[:, 0], self.normals[:, 1]
-        b = b0[None, :] - ys[:, None] * sn[None, :]                     # (ny, n_theta)
-        right, left, flat = c > 1e-9, c < -1e-9, np.abs(c) <= 1e-9
-        xr = (b[:, right] / c[right]).min(axis=1)
-        xl = (b[:, left] / c[left]).max(axis=1)
-        rows_ok = (b[:, flat] >= 0.0).all(axis=1) & (xl <= xr)
+        xl, xr, rows_ok = self._spans(margin, np.arange(r0, r1))
         if not rows_ok.any():
             return out
         xs = spec.origin[0] + (np.arange(c0, c1) + 0.5) * spec.cell
@@ -261,6 +268,18 @@ class ClearanceGrid:
         block[rows_ok] = ((xs[None, :] >= xl[rows_ok, None])
                           & (xs[None, :] <= xr[rows_ok, None]))
         return out
+
+    def mask_at(self, margin: float, rows: NDArray[np.intp], cols: NDArray[np.intp]
+                ) -> BoolArray:
+        """`mask(margin)` at the cells (rows, cols) of the grid alone (without `within`):
+        the same row spans, computed once per distinct row."""
+        if not self._n:
+            return np.zeros(np.shape(rows), dtype=bool)
+        distinct, inverse = np.unique(rows, return_inverse=True)
+        xl, xr, rows_ok = self._spans(margin, distinct)
+        at = inverse.reshape(np.shape(rows))
+        xs = self.spec.origin[0] + (cols + 0.5) * self.spec.cell
+        return rows_ok[at] & (xs >= xl[at]) & (xs <= xr[at])
 
 
 def start_order(echoes: Sequence[float | None]) -> list[int]:

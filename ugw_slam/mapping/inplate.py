@@ -85,7 +85,11 @@ class InPlateGrid(LogOddsGrid):
     @property
     def in_plate(self) -> NDArray[np.bool_]:
         """In-plate cells: value below the ch. 4 threshold (0.3)."""
-        return self.below(self.threshold)
+        return self.in_plate_in(None)
+
+    def in_plate_in(self, region: tuple[slice, slice] | None) -> NDArray[np.bool_]:
+        """`in_plate` on the whole grid (None) or on the block `region`."""
+        return self.below(self.threshold, region)
 
     def _lookup(self, table: NDArray[np.float32], x: FloatArray) -> NDArray[np.float32]:
         idx = np.clip((x + self._half) / self._step, 0.0, len(table) - 1)

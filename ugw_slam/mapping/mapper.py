@@ -17,7 +17,7 @@ or L̂ = Q̂·L with the soft mask of the in-plate grid (eqs. 4.3-4.5).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,7 +30,7 @@ from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.inplate import InPlateGrid
 from ugw_slam.mapping.masks import Q_LEVELS, filtered_map, q_steps, region_support, soft_mask_q
-from ugw_slam.mapping.occupancy import OccupancyGrid
+from ugw_slam.mapping.occupancy import OccupancyGrid, union_box
 from ugw_slam.mapping.radius import RadiusGrid
 from ugw_slam.mapping.rectangle import RectangleEstimate, estimate_rectangle
 from ugw_slam.sensing.observation import EchoObservation
@@ -98,6 +98,9 @@ class PlateMapper:
         self._estimate_count = -1
         self._probability: FloatArray | None = None
         self._in_plate: NDArray[np.bool_] | None = None
+        # the last `probability` and `in_plate` handed out, with the block of cells the grid
+        # has changed since (None: none), for `_refreshed`
+        self._kept: dict[str, tuple[NDArray, tuple[int, int, int, int] | None]] = {}
 
     # -- contract attributes ------------------------------------------------------------
     @property
@@ -108,7 +111,7 @@ class PlateMapper:
     def probability(self) -> FloatArray:
         """(ny, nx) grid value: 0 in-plate, 0.5 unknown, 1 outside."""
         if self._probability is None:
-            self._probability = self.grid.probability
+            self._probability = self._refreshed("probability", self.grid.probability_in)
         return self._probability
 
     @property
@@ -116,8 +119,25 @@ class PlateMapper:
         """(ny, nx) cells labelled in-plate (below δ, or below 0.3 for the ch. 4 grid).
         Cached until the next update, like `probability`: treat both as read-only."""
         if self._in_plate is None:
-            self._in_plate = self.grid.in_plate
+            self._in_plate = self._refreshed("in_plate", self.grid.in_plate_in)
         return self._in_plate
+
+    def _refreshed(self, name: str, compute: Callable[[tuple[slice, slice] | None], NDArray]
+                   ) -> NDArray:
+        """`compute` (a grid's values on a block, or on the whole grid for None) now: the
+        values last handed out with the block the grid changed since computed anew (a new
+        array: the old one stays as it was), or the whole grid when none are kept."""
+        kept = self._kept.get(name)
+        if kept is None:
+            values = compute(None)
+        else:
+            values, box = kept
+            if box is not None:
+                values = values.copy()
+                region = (slice(box[0], box[1]), slice(box[2], box[3]))
+                values[region] = compute(region)
+        self._kept[name] = (values, None)
+        return values
 
     @property
     def radius(self) -> FloatArray:
@@ -152,6 +172,7 @@ class PlateMapper:
         r = reach + GRID_PAD
         spec = self.spec.grown((p[0] - r, p[1] - r, p[0] + r, p[1] + r), GROW_CHUNK)
         if spec is not None:
+            self._kept = {}
             self.grid.regrid(spec)
             self.radius_grid.regrid(spec)
             self.spec = spec
@@ -196,6 +217,9 @@ class PlateMapper:
             else:
                 self.grid.update(p, d_star)
             self.radius_grid.update(p, d_star)
+            changed, self.grid.changed = self.grid.changed, None
+            self._kept = {name: (values, union_box(box, changed))
+                          for name, (values, box) in self._kept.items()}
         np.maximum(self._sensor_support, self.beamforming.normals @ p,
                    out=self._sensor_support)
         self.positions.append(p)
@@ -225,6 +249,7 @@ class PlateMapper:
         self.beamforming.reset()
         self.grid.reset()
         self.radius_grid.reset()
+        self._kept = {}
         self.positions, self.observations = [], []
         self._sensor_support[:] = -np.inf
         self._estimate, self._estimate_count = None, -1

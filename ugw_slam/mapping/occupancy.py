@@ -24,6 +24,14 @@ from ugw_slam.mapping.grid import GridSpec, regrid
 FloatArray = NDArray[np.float64]
 
 
+def union_box(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None
+              ) -> tuple[int, int, int, int] | None:
+    """Bounding box (i0, i1, j0, j1) of two boxes, either of them maybe None."""
+    if a is None or b is None:
+        return b if a is None else a
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
+
+
 def logit(p: ArrayLike) -> FloatArray:
     p = np.asarray(p, dtype=float)
     return np.log(p / (1.0 - p))
@@ -47,10 +55,12 @@ class LogOddsGrid:
         self.clamp = float(clamp)
         self.logodds = np.zeros(spec.shape, np.float32)
         self._box: tuple[int, int, int, int] | None = None  # rows/cols ever updated
+        #: rows/cols (i0, i1, j0, j1) updated since a reader (the mapper) last set it to None
+        self.changed: tuple[int, int, int, int] | None = None
 
     def reset(self) -> None:
         self.logodds[:] = 0.0
-        self._box = None
+        self._box = self.changed = None
 
     def regrid(self, spec: GridSpec) -> None:
         """Move onto `spec` (a grown layout of the same lattice); new cells hold 0.5."""
@@ -60,6 +70,7 @@ class LogOddsGrid:
             i0, i1, j0, j1 = self._box
             self._box = (i0 + di, i1 + di, j0 + dj, j1 + dj)
         self.spec = spec
+        self.changed = None      # on a new layout, a reader starts over
 
     @property
     def touched(self) -> tuple[slice, slice] | None:
@@ -73,7 +84,12 @@ class LogOddsGrid:
     @property
     def probability(self) -> FloatArray:
         """Cell values 1 − 1/(1 + exp l) (eq. 3.9): 0 in-plate, 0.5 unknown, 1 outside."""
-        return 1.0 - 1.0 / (1.0 + np.exp(self.logodds.astype(float)))
+        return self.probability_in(None)
+
+    def probability_in(self, region: tuple[slice, slice] | None) -> FloatArray:
+        """`probability` on the whole grid (None) or on the block `region`."""
+        values = self.logodds if region is None else self.logodds[region]
+        return 1.0 - 1.0 / (1.0 + np.exp(values.astype(float)))
 
     def below(self, threshold: float, region: tuple[slice, slice] | None = None
               ) -> NDArray[np.bool_]:
@@ -84,10 +100,7 @@ class LogOddsGrid:
 
     def _add(self, rows: slice, cols: slice, delta: NDArray[np.floating]) -> None:
         box = (rows.start, rows.stop, cols.start, cols.stop)
-        if self._box is not None:
-            b = self._box
-            box = (min(b[0], box[0]), max(b[1], box[1]), min(b[2], box[2]), max(b[3], box[3]))
-        self._box = box
+        self._box, self.changed = union_box(self._box, box), union_box(self.changed, box)
         view = self.logodds[rows, cols]
         view += delta
         np.clip(view, -self.clamp, self.clamp, out=view)
@@ -120,7 +133,11 @@ class OccupancyGrid(LogOddsGrid):
     @property
     def in_plate(self) -> NDArray[np.bool_]:
         """Free (in-plate) cells: occupancy probability below δ (section 3.1.3)."""
-        return self.below(self.delta)
+        return self.in_plate_in(None)
+
+    def in_plate_in(self, region: tuple[slice, slice] | None) -> NDArray[np.bool_]:
+        """`in_plate` on the whole grid (None) or on the block `region`."""
+        return self.below(self.delta, region)
 
     def reach(self, d_star: float) -> float:
         """How far from the sensor an update with first echo d* changes cells: d*."""
@@ -132,6 +149,10 @@ class OccupancyGrid(LogOddsGrid):
         rows, cols, dx, dy = self.spec.window(p, d_star)
         if rows.start == rows.stop or cols.start == cols.stop:
             return
-        d = np.sqrt(dx * dx + dy * dy)
-        idx = np.clip((d_star - d) / self._step + 1.0, 0.0, len(self._lut) - 1).astype(np.intp)
+        u = dx * dx + dy * dy                       # then, in place: (d* − d)/step + 1
+        np.sqrt(u, out=u)
+        np.subtract(d_star, u, out=u)
+        u /= self._step
+        u += 1.0
+        idx = np.clip(u, 0.0, len(self._lut) - 1, out=u).astype(np.intp)
         self._add(rows, cols, self._lut[idx])

@@ -39,7 +39,7 @@ class RadiusGrid:
         rows, cols, dx, dy = self.spec.window(p, d_star)
         inside = dx * dx + dy * dy <= d_star * d_star
         view = self.values[rows, cols]
-        np.minimum(view, np.where(inside, d_star, np.inf), out=view)
+        np.minimum(view, d_star, out=view, where=inside)
 
     def valid(self, rho: float) -> NDArray[np.bool_]:
         """Cells that pass the validity test R ≥ ρ (uncovered cells pass)."""
