@@ -44,6 +44,7 @@ from scipy.optimize import least_squares, minimize_scalar
 
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import UgwError
+from ugw_slam.estimation.echo_model import rectangle_plate
 from ugw_slam.mapping.beamforming import BeamformingMap
 from ugw_slam.mapping.rectangle import estimate_rectangle
 from ugw_slam.physics.dispersion import unit_curves
@@ -223,10 +224,7 @@ def fit_scale(sensor_xy: FloatArray, echoes: list[tuple[float, ...]], theta0: fl
         return (q[1:5][None, :] - p @ np.stack([np.cos(th), np.sin(th)])) / q[5]
 
     def corner_distances(q: FloatArray) -> FloatArray:
-        th = q[0] + np.arange(4) * (np.pi / 2)
-        n = np.stack([np.cos(th), np.sin(th)], axis=1)              # (4, 2) outward normals
-        corners = np.array([np.linalg.solve(n[[a, (a + 1) % 4]], q[1:5][[a, (a + 1) % 4]])
-                            for a in range(4)])
+        corners = rectangle_plate(q[:5]).corners
         return np.hypot(*(p[:, None, :] - corners[None]).transpose(2, 0, 1)) / q[5]
 
     for _ in range(3):
