@@ -46,12 +46,11 @@ from explorer.planning.strategies import Strategy, make_strategy
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import ConfigError, DatasetError, HardwareError
 from ugw_slam.core.geometry import Plate, sensor_position
-from ugw_slam.estimation.online import OnlinePropagation
+from ugw_slam.estimation.online import online_pipeline
 from ugw_slam.io.dataset import DatasetMeta, DatasetWriter, read_dataset
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import first_layout
-from ugw_slam.sensing.pipeline import SensingPipeline
 
 FloatArray = NDArray[np.float64]
 
@@ -153,9 +152,7 @@ class LiveRun:
         if strategy is None:
             strategy = make_strategy(config.explorer.strategy, config, prior=prior)
         self.adapters = adapters
-        self.online = OnlinePropagation(config) if config.propagation.online else None
-        self.pipeline: SensingPipeline | OnlinePropagation = (self.online if self.online is not None
-                                 else SensingPipeline.from_config(config))
+        self.pipeline, self.online = online_pipeline(config)
         self.writer = self._open_dataset(Path(dataset), overwrite, bounds)
         self.maps = GatedMaps(config, spec)
         self.safeguard = Safeguard.from_config(config.explorer, start)

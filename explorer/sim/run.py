@@ -31,21 +31,15 @@ from explorer.sim.world import (
     SimulatedWorld,
 )
 from ugw_slam.core.config import Config
-from ugw_slam.estimation.online import OnlinePropagation
+from ugw_slam.estimation.online import NEEDS_TRACKER, OnlinePropagation, online_pipeline
 from ugw_slam.estimation.session import SlamSession
 from ugw_slam.evaluation.trajectory import slam_errors
 from ugw_slam.mapping.gated import GatedMaps
-from ugw_slam.sensing.pipeline import SensingPipeline
 
 #: the backend's odometry heading std per step is this many times the simulated one for
 #: backends without a bias model (EKF, factor graph with backend.odometry_bias false)
 #: (docs/decisions.md, "simulated run")
 ODOMETRY_INFLATION = 10.0
-#: why a pose backend's run keeps the stated model: the echoes' length scale is what the
-#: estimate looks for, so positions smoothed on them cannot give it, and the wheel odometry
-#: knows it only to its scale bias (5 % by default; docs/results/propagation.md, "online")
-ONLINE_NEEDS_TRACKER = ("poses from a pose backend: positions smoothed on the echoes cannot "
-                        "calibrate the echoes' scale (needs a tracker)")
 
 
 @dataclass
@@ -84,21 +78,12 @@ def slam_config(config: Config, world: SimulatedWorld) -> Config:
             inflation * b.odometry_rotation_noise_deg_per_m})
 
 
-def online_propagation(config: Config) -> OnlinePropagation | None:
-    """The online propagation estimate of the run, or None: propagation.online is off, or
-    the poses come from a pose backend (`ONLINE_NEEDS_TRACKER`)."""
-    if not config.propagation.online or config.backend.kind != "ground-truth":
-        return None
-    return OnlinePropagation(config)
-
-
 def build(config: Config, *, observer: Callable[[LoopState], None] | None = None,
           strategy: Strategy | None = None,
           wrap: Callable[[RawParts, SimulatedWorld], RawParts] | None = None) -> SimulatedRun:
     """World and engine of one run (module docstring)."""
     world = SimulatedWorld(config)
-    online = online_propagation(config)
-    pipeline = online if online is not None else SensingPipeline.from_config(config)
+    pipeline, online = online_pipeline(config, config.backend.kind == "ground-truth")
     raw = RawParts(pipeline, world.record, world.tracker())
     if wrap is not None:
         raw = wrap(raw, world)
@@ -138,7 +123,7 @@ def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
     if run.propagation is not None:
         result.propagation = run.propagation.report()
     elif world.config.propagation.online:
-        result.propagation = {"online": {"skipped_because": ONLINE_NEEDS_TRACKER}}
+        result.propagation = {"online": {"skipped_because": NEEDS_TRACKER}}
     if run.session is not None:
         poses = run.session.poses()
         true = np.array(world.true_poses).reshape(-1, 3)

@@ -73,6 +73,24 @@ class Checkpoint:
     wall_time_s: float
 
 
+#: why a run with a pose backend keeps the stated model: the echoes' length scale is what the
+#: estimate looks for, so positions smoothed on them cannot give it, and the wheel odometry
+#: knows it only to its scale bias (5 % by default; docs/results/propagation.md, "online")
+NEEDS_TRACKER = ("poses from a pose backend: positions smoothed on the echoes cannot "
+                 "calibrate the echoes' scale (needs a tracker)")
+
+
+def online_pipeline(config: Config, tracked: bool = True
+                    ) -> tuple[SensingPipeline | OnlinePropagation, OnlinePropagation | None]:
+    """A run's sensing pipeline and its online estimate: an `OnlinePropagation` with
+    propagation.online and tracker poses (`tracked`), else the configured pipeline and
+    None (`NEEDS_TRACKER`)."""
+    if config.propagation.online and tracked:
+        online = OnlinePropagation(config)
+        return online, online
+    return SensingPipeline.from_config(config), None
+
+
 class OnlinePropagation:
     """Sensing pipeline whose model is re-estimated from the mapped records (module
     docstring); `process`, `n_samples`, `sampling_rate` and `r_grid` are the current
