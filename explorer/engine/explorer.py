@@ -33,6 +33,7 @@ from ugw_slam.estimation.online import OnlinePropagation
 from ugw_slam.mapping.gated import GatedMaps
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import PlateMapper
+from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
 
@@ -52,13 +53,21 @@ RECHECKS = 3
 @dataclass
 class LoopState:
     """What an observer may read after each measurement; do not mutate. The engine fills
-    the beliefs; the simulated world adds its truth (`plate_true`, `coverage`, and
-    `trajectory` as the true sensor path) before its own observers see the state."""
+    the beliefs (`believed` is the believed sensor path, `heading` the believed robot yaw,
+    `record` and `observation` the last raw record and what sensing made of it, None for a
+    refused record; `replans` counts the plans so far); the simulated world adds its truth
+    (`plate_true`, `coverage`, and `trajectory` as the true sensor path) before its own
+    observers see the state."""
 
     spec: GridSpec
     mapper: PlateMapper
     step: int = 0
     distance: float = 0.0
+    believed: list[list[float]] = field(default_factory=list)
+    heading: float = 0.0
+    record: FloatArray | None = None
+    observation: EchoObservation | None = None
+    replans: int = 0
     plate_estimate: Plate | None = None
     goal: FloatArray | None = None
     waypoints: list[FloatArray] = field(default_factory=list)
@@ -132,7 +141,9 @@ class Explorer:
         st = self.state
         st.spec, st.set_aside = self.maps.spec, self.planner.set_aside.cells   # maybe grown
         st.step, st.distance = len(self.log.distance_m), self.travelled
-        st.trajectory = self.log.sensor_xy
+        st.trajectory = st.believed = self.log.sensor_xy
+        st.heading = self.localizer.heading()
+        st.record, st.observation, st.replans = signal, obs, self.planner.replans
         if self.observer is not None:
             self.observer(st)
         return ""
