@@ -2,6 +2,7 @@
 without the online estimate (docs/results/propagation.md, "Online").
 
     python scripts/explore_mismatch.py --seeds 10000-10009 [--cases combined,matched]
+        [--online both|yes|no]
 
 Prints one markdown row per (case, online on/off): runs, runs reaching 80 % coverage, the
 median and worst final coverage, the closest approach to an edge, the worst corner error,
@@ -75,7 +76,11 @@ def main() -> None:
     parser.add_argument("--seeds", default="10000-10009", help="report seeds: A-B or A,B,C")
     parser.add_argument("--cases", default=",".join(CASES),
                         help=f"comma-separated, of: {', '.join(CASES)}")
+    parser.add_argument("--online", choices=("both", "yes", "no"), default="both",
+                        help="rows with the online estimate, without it (the stated model), "
+                             "or both (default)")
     args = parser.parse_args()
+    modes = {"both": (False, True), "yes": (True,), "no": (False,)}[args.online]
     seeds = seeds_of(args.seeds)
     print(f"seeds {args.seeds}; ground-truth poses, proposed")
     print("| truth | online | runs | ≥ 80 % | coverage median (min) | closest to an edge | "
@@ -84,7 +89,7 @@ def main() -> None:
     for name in args.cases.split(","):
         if name not in CASES:
             raise SystemExit(f"--cases: unknown case {name!r} (known: {', '.join(CASES)})")
-        for online in (False, True):
+        for online in modes:
             s = run_case(CASES[name], online, seeds)
             print(f"| {name} | {'yes' if online else 'no'} | {s['runs']} | {s['c80']} | "
                   f"{100 * s['coverage_median']:.1f} % ({100 * s['coverage_min']:.1f} %) | "
