@@ -3,17 +3,22 @@
 The engine fills the beliefs (plate estimate, distances, echoes, counts); the simulated world
 (or the live loop's recorder) fills the truth (true plate, coverage, true sensor positions,
 closest approach, true trajectory). Lists hold one entry per measurement, world frame.
+`load_result` reads a result.json back into the `ExplorationResult` that wrote it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from ugw_slam.core.config import Config
+from ugw_slam.core.errors import GeometryError, ResultError
 from ugw_slam.core.geometry import Plate
+from ugw_slam.io.results import read_json
 
 if TYPE_CHECKING:
     from explorer.engine.explorer import RunLog
@@ -29,6 +34,8 @@ STOP_INTERRUPTED = "interrupted"
 FAULT_STOPS: frozenset[str] = frozenset({
     "sensor_off_plate", "inconsistent_estimate", "estimate_off_grid", "acquisition_fault",
     "tracker_lost", "signal_lost", "robot_fault", "robot_stopped", "robot_timeout"})
+#: marks a key of result.json that `ExplorationResult.from_json` cannot do without
+_REQUIRED = object()
 
 
 @dataclass
@@ -99,6 +106,102 @@ class ExplorationResult:
                                "estimate": self.trajectory_estimate,
                                "true": self.trajectory_true}})
         return out
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], source: str = "result.json"
+                  ) -> ExplorationResult:
+        """The result whose `to_json` (or `ugw live`'s result.json) is `data`: null numbers
+        come back as NaN (a corner error as inf), null traces as []; the keys to_json does
+        not write (provenance, wall_time_s, the live loop's own) are left out. A missing
+        key or a bad value raises ResultError naming `source` and the key."""
+        def get(key: str, convert: Callable[[Any], Any], default: Any = _REQUIRED) -> Any:
+            value: Any = data
+            for part in key.split("."):
+                if not isinstance(value, Mapping) or part not in value:
+                    if default is not _REQUIRED:
+                        return default
+                    raise ResultError(f"{source}: {key}: missing (not the result.json of "
+                                      "ugw explore or ugw live?)")
+                value = value[part]
+            try:
+                return convert(value)
+            except (TypeError, ValueError, GeometryError) as exc:
+                raise ResultError(f"{source}: {key}: {' '.join(str(exc).split())}") from None
+
+        slam = None
+        if "ate_rmse_m" in data:
+            slam = {"ate_raw_m": get("ate_rmse_m", _number),
+                    "corner_raw_m": get("max_corner_error_m", _corner_error),
+                    "ate_m": get("ate_rmse_aligned_m", _number),
+                    "corner_m": get("max_corner_error_aligned_m", _corner_error)}
+        trajectory = "trajectory" in data
+        return cls(
+            strategy=get("strategy", _text), grid=get("grid", _text),
+            backend=get("backend", _text), seed=get("seed", int),
+            plate_true=get("plate_true.corners", _plate),
+            plate_estimate=get("plate_estimate.corners", _plate),
+            distance_m=get("trace.distance_m", _floats),
+            coverage=get("trace.coverage", _floats),
+            error_coverage=get("trace.error_coverage", _floats),
+            sensor_xy=get("trace.sensor_xy", _rows),
+            echo_m=get("trace.echo_m", _echoes),
+            min_edge_distance_m=get("min_edge_distance_m", _number),
+            stopped_because=get("stopped_because", _text), steps=get("steps", int),
+            robot=get("robot", _text, "particle"), replans=get("replans", int, 0),
+            echoes_rejected=get("echoes_rejected", int, 0),
+            unreachable_frontiers=get("unreachable_frontiers", int, 0),
+            trajectory_estimate=get("trajectory.estimate", _rows) if trajectory else None,
+            trajectory_true=get("trajectory.true", _rows) if trajectory else None,
+            slam=slam, rebuilds=get("map_rebuilds", int, 0),
+            reseeds=get("landmark_reseeds", int, 0),
+            start_heading_deg=get("start_heading_deg", _optional_number, None),
+            propagation=get("propagation", dict, None))
+
+
+def load_result(path: str | Path) -> ExplorationResult:
+    """The `ExplorationResult` of a run of ``ugw explore`` (or ``ugw live``) from its
+    result.json, or from the run folder that holds one (`ExplorationResult.from_json`).
+
+    A missing or unreadable file, bad JSON, or the result of another subcommand (benchmark,
+    process, ...) raises ResultError naming the file; read those with `json`.
+    """
+    path = Path(path)
+    file = path / "result.json" if path.is_dir() else path
+    return ExplorationResult.from_json(read_json(file, "result.json"), str(file))
+
+
+def _text(value: Any) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"expected a string, got {value!r:.40}")
+    return value
+
+
+def _number(value: Any) -> float:
+    return float("nan") if value is None else float(value)
+
+
+def _optional_number(value: Any) -> float | None:
+    return None if value is None else float(value)
+
+
+def _corner_error(value: Any) -> float:
+    return float("inf") if value is None else float(value)
+
+
+def _floats(values: Any) -> list[float]:
+    return [] if values is None else [float(v) for v in values]
+
+
+def _echoes(values: Any) -> list[float | None]:
+    return [None if v is None else float(v) for v in values]
+
+
+def _rows(values: Any) -> list[list[float]]:
+    return [[float(v) for v in row] for row in values]
+
+
+def _plate(corners: Any) -> Plate | None:
+    return None if corners is None else Plate(np.asarray(corners, dtype=float))
 
 
 def _finite_or_none(value: float) -> float | None:

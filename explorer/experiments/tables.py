@@ -106,6 +106,8 @@ def csv_rows(result: BenchmarkResult) -> list[dict[str, Any]]:
 
 
 def table_markdown(result: BenchmarkResult) -> str:
+    """table.md: one row per strategy and the `oracle` row (c_X as "mean ± std", the thesis'
+    numbers beside), then the settings and the definitions."""
     rows = table_rows(result)
     cols = list(rows[0])
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]

@@ -44,7 +44,9 @@ class PlanningContext:
 
     def distances(self) -> FloatArray:
         """Euclidean distance d(p_k) from the sensor to every candidate."""
-        return np.hypot(*(self.candidates - self.sensor_xy[None, :]).T)
+        dx, dy = (self.candidates - self.sensor_xy[None, :]).T
+        d: FloatArray = np.hypot(dx, dy)
+        return d
 
 
 class Strategy(ABC):
@@ -155,5 +157,6 @@ def make_strategy(name: str, config: Config | None = None, *,
         return PriorStrategy(prior, alpha)
     if component.params is None:
         factory = component.factory
-        return factory(alpha) if issubclass(factory, ProposedStrategy) else factory()
+        proposed = isinstance(factory, type) and issubclass(factory, ProposedStrategy)
+        return factory(alpha) if proposed else factory()
     return component.factory(config.component("strategy", name), alpha)

@@ -7,9 +7,10 @@ s_exp=20 cm, ρ=15 cm, σ=2 cm, 10×10 mm cells, prominence percentile 80 %) and
 Every section is a frozen dataclass (`ugw_slam.core.sections`, re-exported here); each field
 declares its admissible range or choices in its metadata, and `validate` checks them with
 messages that name ``section.key``.
-`Config.from_toml` rejects unknown keys; `Config.to_toml` writes a file that loads back to
-an equal object, so a result can always be repeated from the `config.toml` beside it.
-A table ``[role.name]`` holds the parameters of a registered component (`Config.component`).
+`Config.from_toml` (or `load_config`, with overrides) rejects unknown keys; `Config.to_toml`
+writes a file that loads back to an equal object, so a result can always be repeated from
+the `config.toml` beside it. A table ``[role.name]`` holds the parameters of a registered
+component (`Config.component`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import tomli_w
 
 from ugw_slam.core.errors import ConfigError
 from ugw_slam.core.registry import (
+    FrozenTable,
     component_tables,
     parameter_table,
     registered_names,
@@ -46,7 +48,15 @@ from ugw_slam.core.validation import _check_value, _short, build_section, read_t
 
 __all__ = ["ROLES", "SEED_MAX", "BackendConfig", "Config", "ExplorerConfig", "MappingConfig",
            "MaterialConfig", "PlateConfig", "PropagationConfig", "RobotConfig", "SensingConfig",
-           "SignalConfig", "SimulationConfig"]
+           "SignalConfig", "SimulationConfig", "load_config"]
+
+
+def _section_class(f: dataclasses.Field[Any]) -> type[Any]:
+    """The section dataclass of a `Config` field: the class its default factory is."""
+    cls = f.default_factory
+    if not isinstance(cls, type):
+        raise TypeError(f"Config.{f.name}: not a section (its default factory is no class)")
+    return cls
 
 
 @dataclass(frozen=True)
@@ -73,7 +83,7 @@ class Config:
             value = getattr(self, f.name)
             if f.name == "seed":
                 continue
-            if not isinstance(value, f.default_factory):  # type: ignore[arg-type]
+            if not isinstance(value, _section_class(f)):
                 raise ConfigError(f"{f.name}: must be a [{f.name}] section, got {_short(value)}")
             validate(value, f.name, registered_names)
         _check_value("seed", self.seed, int, {"lo": 0, "hi": SEED_MAX})
@@ -83,13 +93,19 @@ class Config:
                               f"({s.crosstalk_window_end:g} s), got {s.crosstalk_window_start:g}")
         object.__setattr__(self, "components", component_tables(components, ROLES))
 
+    def _tables(self) -> FrozenTable:
+        """The component tables, role -> name -> changed keys (the ``components`` InitVar
+        as `__post_init__` resolved it; type checkers see an InitVar as no attribute)."""
+        tables: FrozenTable = self.__dict__["components"]
+        return tables
+
     def _identity(self) -> tuple[Any, ...]:
-        return (*(getattr(self, f.name) for f in dataclasses.fields(self)), self.components)
+        return (*(getattr(self, f.name) for f in dataclasses.fields(self)), self._tables())
 
     def __eq__(self, other: object) -> bool:
         if other.__class__ is not self.__class__:
             return NotImplemented
-        return self._identity() == other._identity()  # type: ignore[attr-defined]
+        return self._identity() == other._identity()
 
     def __hash__(self) -> int:
         return hash(self._identity())
@@ -103,7 +119,7 @@ class Config:
                                   f"(known: {', '.join(ROLES)})")
             sec, key = ROLES[role]
             name = getattr(getattr(self, sec), key)
-        table = self.components.get(role, {}).get(name)  # type: ignore[attr-defined]
+        table = self._tables().get(role, {}).get(name)
         return registry(role).parameters(name, table, source=None)
 
     def component_tables(self) -> dict[str, dict[str, dict[str, Any]]]:
@@ -112,7 +128,7 @@ class Config:
         writes, so that a result's config.toml repeats the run exactly."""
         out: dict[str, dict[str, dict[str, Any]]] = {}
         for role, (sec, key) in ROLES.items():
-            given = self.components.get(role, {})  # type: ignore[attr-defined]
+            given = self._tables().get(role, {})
             for name in dict.fromkeys([getattr(getattr(self, sec), key), *given]):
                 table = parameter_table(self.component(role, name))
                 if table:
@@ -141,7 +157,7 @@ class Config:
                 continue
             if not isinstance(value, dict):
                 raise ConfigError(f"{source}: [{name}] must be a table, got {_short(value)}")
-            section_cls = sections[name].default_factory  # type: ignore[misc]
+            section_cls = _section_class(sections[name])
             if name in ROLES:
                 keys = {f.name for f in dataclasses.fields(section_cls)}
                 named = {k: v for k, v in value.items() if isinstance(v, dict) and k not in keys}
@@ -166,7 +182,7 @@ class Config:
         out: dict[str, Any] = {"seed": self.seed}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if dataclasses.is_dataclass(value):
+            if dataclasses.is_dataclass(value) and not isinstance(value, type):
                 out[f.name] = {k: v for k, v in dataclasses.asdict(value).items()
                                if v is not None}
         for role, named in self.component_tables().items():
@@ -184,7 +200,7 @@ class Config:
         ``role.name.key`` sets one key of a component table (``strategy.pathgain.top_k``),
         ``role.name`` a whole table, ``components`` all of them."""
         kwargs: dict[str, Any] = {}
-        tables: dict[str, Any] = thaw(self.components)  # type: ignore[attr-defined]
+        tables: dict[str, Any] = thaw(self._tables())
         for key, value in sections.items():
             sec, _, name = key.partition(".")
             if key == "components":
@@ -222,10 +238,18 @@ SEED_MAX = 2**63 - 1
 ROLES: dict[str, tuple[str, str]] = {
     f.metadata["role"]: (s.name, f.name)
     for s in dataclasses.fields(Config) if s.name != "seed"
-    for f in dataclasses.fields(s.default_factory)  # type: ignore[arg-type]
+    for f in dataclasses.fields(_section_class(s))
     if "role" in f.metadata}
 #: what may stand at the top level of a configuration file
 _KNOWN = _SECTIONS + tuple(r for r in ROLES if r not in _SECTIONS)
+
+
+def load_config(path: str | Path | None = None, **overrides: Any) -> Config:
+    """The configuration of the TOML file at `path` (the defaults without one) with the
+    overrides of `Config.replace`, e.g. ``load_config("my.toml", seed=3,
+    **{"explorer.alpha": 0.6})``; any problem raises ConfigError naming the file or key."""
+    config = Config.from_toml(path) if path is not None else Config()
+    return config.replace(**overrides) if overrides else config
 
 
 def _names_component(role: str, name: str, value: Any) -> bool:
@@ -233,5 +257,5 @@ def _names_component(role: str, name: str, value: Any) -> bool:
     if role not in _SECTIONS:
         return True
     first, dot, _ = name.partition(".")
-    keys = {f.name for f in dataclasses.fields(_FIELDS[role].default_factory)}  # type: ignore
+    keys = {f.name for f in dataclasses.fields(_section_class(_FIELDS[role]))}
     return bool(first) and first not in keys and (bool(dot) or isinstance(value, Mapping))

@@ -28,3 +28,7 @@ class DatasetError(UgwError, ValueError):
 
 class HardwareError(UgwError, RuntimeError):
     """A hardware adapter failed (driver missing, device error, timeout)."""
+
+
+class ResultError(UgwError, ValueError):
+    """A result file cannot be read or is not the kind asked for (names the file and the key)."""

@@ -4,7 +4,7 @@ A role (strategy, backend, detector, grid, robot, acquisition, pose_source) keep
 `Registry` in its home module (`ROLE_HOMES`), and a component joins it with
 ``@STRATEGIES.register("pathgain", params=...)``. Command-line choices, config validation and
 the component's own TOML table ``[role.name]`` all read from it, so a new component is one
-decorated class in one file.
+decorated class in one file; `register` does the same by role name, for scripts.
 """
 
 from __future__ import annotations
@@ -264,3 +264,11 @@ def registry(role: str) -> Registry[Any]:
         raise RegistryUnavailable(f"{ROLE_HOMES[role]} did not create the {role} registry "
                                   "(asked for while it is being imported?)")
     return _REGISTRIES[role]
+
+
+def register(role: str, name: str, *, params: type | None = None) -> Callable[[F], F]:
+    """Class or function decorator: add a component to the registry of `role` (strategy,
+    backend, detector, grid, robot, acquisition, pose_source) under `name`, e.g.
+    ``@register("strategy", "mine", params=MineParams)``; `params` is the dataclass of its
+    ``[role.name]`` table (`Registry.register`)."""
+    return registry(role).register(name, params=params)

@@ -122,7 +122,7 @@ def a0_group_velocity(config: Config, params: PropagationParams | None = None) -
     return float(curves.group_velocity("A0", fc, p.thickness, p.velocity_scale))
 
 
-def calibrate(config: Config, signals: FloatArray, sensor_xy: FloatArray,
+def calibrate(config: Config, signals: NDArray[np.floating[Any]], sensor_xy: FloatArray,
               rows: list[int] | None = None) -> Calibration:
     """Estimate the propagation model from records (N, n) at sensor positions (N, 2).
 

@@ -1,5 +1,6 @@
 """Result files: JSON with numpy values converted and NaN/inf written as null, and the
-provenance (package version, git commit) every result.json carries (docs/result-format.md)."""
+provenance (package version, git commit) every result.json carries (docs/result-format.md);
+`read_json` reads one back with errors that name the file."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ugw_slam.core.errors import ResultError
 
 
 def _jsonable(obj: Any) -> Any:
@@ -32,6 +35,26 @@ def _jsonable(obj: Any) -> Any:
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write JSON with numpy values converted and NaN/inf as null."""
     path.write_text(json.dumps(_jsonable(data), indent=1) + "\n", encoding="utf-8")
+
+
+def read_json(path: str | Path, kind: str = "result file") -> dict[str, Any]:
+    """The JSON object in the file at `path`; a missing, unreadable or non-UTF-8 file, bad
+    JSON or a value other than an object raises a one-line ResultError naming the file."""
+    path = Path(path)
+    if path.exists() and not path.is_file():  # a directory, or a FIFO that would block
+        raise ResultError(f"{path}: cannot read {kind} (not a regular file)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ResultError(f"{path}: cannot read {kind} ({reason})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ResultError(f"{path}: not a JSON {kind} ({exc})") from None
+    if not isinstance(data, dict):
+        raise ResultError(f"{path}: a {kind} holds a JSON object, got {type(data).__name__}")
+    return data
 
 
 @functools.cache
