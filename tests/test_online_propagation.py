@@ -87,6 +87,31 @@ def test_confidence_rules():
     assert online._judge(0.95 * cg * (1 + 0.5 * AGREEMENT[0]), 0.002 * cg) == ""
 
 
+def test_the_bound_relaxes_step_by_step_up_to_the_stated_models():
+    online = OnlinePropagation(Config())
+    xy = np.column_stack([np.linspace(0.2, 0.3, 5), np.full(5, 0.2)])
+    scales = []
+    while online.relax(xy):
+        scales.append(online.bound_scale)
+    np.testing.assert_allclose(scales, [0.90, 0.95, 1.0])
+    assert [c.note[-4:] for c in online.history] == ["0.90", "0.95", "1.00"]
+    assert online.history[0].path_m == pytest.approx(0.1) and online.history[0].revised
+
+
+def test_waves_faster_than_the_model_do_not_box_the_robot_in_at_the_start():
+    """Waves 8 % faster: the model's distances are 7.4 % short, and × 0.85 the disks of
+    the first measurements after the start (20 cm from two edges) stay inside the margin.
+    Without the relaxation the run stopped at 0.38 m with 6.7 % coverage (seed 0); with it
+    the bound widens once and the run goes on, never within 5 cm of an edge."""
+    cfg = Config().replace(**{"simulation.velocity_scale": 1.08, "propagation.online": True,
+                              "explorer.max_distance": 1.5, "seed": 0})
+    result = run_exploration(cfg)
+    notes = [c["note"] for c in result.propagation["online"]["checkpoints"]]
+    assert any(n.startswith("no valid frontier") for n in notes)
+    assert result.stopped_because == "max_distance" and result.coverage[-1] > 0.4
+    assert result.min_edge_distance_m >= 0.05
+
+
 def test_a_path_too_short_leaves_the_bound_conservative():
     cfg = Config().replace(**{**SMALL, "propagation.online_first": 8})
     online = OnlinePropagation(cfg)

@@ -7,7 +7,8 @@ re-checks the goal and the mover drives the sensor Δ = explorer.measure_step al
 safe path; the safeguard hears every drive command (its prediction of the sensor), and the
 planner's margin widens with the tracker's position spread the safeguard measures. With an
 online propagation estimate (`OnlinePropagation`), each mapped record is kept for it, and a
-revision at a checkpoint has the maps hear the records again. The run
+revision at a checkpoint, or a bound that leaves no valid frontier and is widened
+(`_relax`), has the maps hear the records again. The run
 stops when no valid frontier is left, at explorer.max_distance (MIN_MOTION says when it is
 reached), when the safeguard or a part says so, or when an acquisition still fails after
 ACQUISITION_RETRIES.
@@ -160,6 +161,16 @@ class Explorer:
         heard = revision.observations
         self.maps.reheard(self.maps.received if heard is None else heard, online.bound_scale)
 
+    def _relax(self) -> bool:
+        """No valid frontier under the online estimate's conservative bound: the bound
+        widens (`OnlinePropagation.relax`) and the maps hear the records again under it;
+        True when it did (the planner tries again)."""
+        online = self.propagation
+        if online is None or not online.relax(self.maps.mapper.positions):
+            return False
+        self.maps.reheard(self.maps.received, online.bound_scale)
+        return True
+
     def _acquire(self) -> FloatArray | None:
         """A record, retried up to ACQUISITION_RETRIES times on HardwareError (a DAQ timeout
         or fault); None when every attempt failed."""
@@ -215,6 +226,8 @@ class Explorer:
                 if plan == STOP_NO_VALID and rechecks < RECHECKS and self.maps.rejected > planned:
                     rechecks += 1
                     stopped = self.measure()
+                    continue
+                if plan == STOP_NO_VALID and self._relax():
                     continue
                 if isinstance(plan, str):
                     return plan

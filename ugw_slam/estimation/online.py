@@ -10,7 +10,8 @@ centre frequency) is at most propagation.online_confidence, c_g lies within ±on
 the stated one, and the previous estimate, from half the records, agrees (AGREEMENT). Until the
 first confident estimate the clearance bound takes echo distances times 1 − online_prior
 (`bound_scale`: the waves may be that much slower than the model, so the bound holds across
-the prior); a confident estimate sets it to 1 and, if the model moved, the records are
+the prior; should that leave no valid frontier, `relax` widens it step by step up to the
+stated model's); a confident estimate sets it to 1 and, if the model moved, the records are
 sensed again with it (`revise`). After propagation.online_last records the model is kept and
 the records are released. The positions must carry the true length scale: a tracker's, or
 a pose backend's whose odometry scale is known to better than online_confidence
@@ -50,6 +51,8 @@ MIN_PATH = 0.5
 AGREEMENT = (0.01, 0.02)
 #: checkpoint schedule: the next one after this many times the mapped records
 GROWTH = 2.0
+#: growth of the bound's scale when it leaves no valid frontier (`relax`)
+RELAX_STEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -164,6 +167,21 @@ class OnlinePropagation:
         self.history.append(Checkpoint(n, path, cg, sigma, revision is not None, note,
                                        time.perf_counter() - start))
         return revision
+
+    def relax(self, positions: ArrayLike) -> bool:
+        """No valid frontier is left under the conservative bound before a confident
+        estimate (waves faster than the model leave the disks near the start inside the
+        margin): the bound's scale grows by RELAX_STEP, at most to 1 (the stated model's
+        bound). True when it grew; the checkpoint history says so."""
+        if self.bound_scale >= 1.0:
+            return False
+        self.bound_scale = min(1.0, round(self.bound_scale + RELAX_STEP, 6))
+        xy = np.asarray(positions, dtype=float).reshape(-1, 2)
+        path = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+        self.history.append(Checkpoint(
+            len(xy), path, None, None, True,
+            f"no valid frontier: the bound takes its distances × {self.bound_scale:.2f}", 0.0))
+        return True
 
     def _judge(self, cg: float, sigma: float) -> str:
         """Why the estimate c_g ± σ is not confident (module docstring); "" when it is."""
