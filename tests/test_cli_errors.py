@@ -36,7 +36,10 @@ def _check(code: int, err: str, expected_code: int, *needles: str) -> None:
 
 def _argv(command: str, tmp_path: Path, *extra: str) -> list[str]:
     """A command line that would start work, plus `extra`; --out in tmp_path."""
-    positional = [str(tmp_path / "absent.h5")] if command in ("process", "calibrate") else []
+    positional = ([str(tmp_path / "absent.h5")] if command in ("process", "calibrate", "export")
+                  else [])
+    if command == "export":
+        positional += ["--to", "bag"]
     return [command, *positional, *extra]
 
 

@@ -1,13 +1,16 @@
 """`ugw explore`: one autonomous exploration in simulation (the project's main job).
 
 Writes result.json (docs/result-format.md, world frame), config.toml (by run_command), Fig.-3.10
-snapshots (snapshot_stepNNNN.png), exploration.gif, and prints a short summary. With a SLAM
-backend (--backend factor-graph | ekf | dead-reckoning) it also writes the estimated and the
-true robot trajectories as TUM files (trajectory.tum, trajectory_true.tum; time stamp =
-measurement index × explorer.measure_step / robot.max_speed), e.g. for `evo_ape tum
-trajectory_true.tum trajectory.tum`. Ctrl-C stops the run: what was done is written as
+snapshots (snapshot_stepNNNN.png), exploration.gif, history.h5 (every measurement and the grid
+after every replan, for `ugw export`: explorer.experiments.history), the estimated robot
+trajectory as a TUM file (trajectory.tum: the tracker poses, or a SLAM backend's final ones;
+time stamp = measurement index × explorer.measure_step / robot.max_speed), and prints a
+short summary. With a SLAM backend (--backend factor-graph | ekf | dead-reckoning) it also
+writes the true one (trajectory_true.tum), e.g. for `evo_ape tum trajectory_true.tum
+trajectory.tum`. Ctrl-C stops the run: what was done is written as
 above, with stopped_because "interrupted", and the exit code is 130; a run that ends
-unsafe or faulted exits with 3 (explorer.cli.common).
+unsafe or faulted exits with 3 (explorer.cli.common). `--view` and `--save-view FILE.rrd`
+show the run in the Rerun viewer (docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -20,7 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.options import add_world_arguments, registered, world_overrides
+from explorer.cli.options import (
+    add_view_arguments,
+    add_world_arguments,
+    open_viewer,
+    registered,
+    world_overrides,
+)
 from ugw_slam.core.config import Config
 
 NAME = "explore"
@@ -32,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strategy", choices=registered("strategy"),
                         help="goal selection (default proposed)")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    add_view_arguments(parser)
 
 
 def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -43,22 +53,35 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace, config: Config, out: Path) -> int:
     from explorer.cli.common import EXIT_OK, exit_code, write_result
+    from explorer.experiments.history import HISTORY_FILE, HistoryWriter, read_trajectory
     from explorer.experiments.plots import FrameRecorder, save_snapshots, write_gif
+    from explorer.sim.robot import make_robot
     from explorer.sim.run import run_exploration
 
     recorder = FrameRecorder.for_run(config)
+    viewer = open_viewer(args, NAME)
     states = []
+    history = HistoryWriter(out / HISTORY_FILE, config,
+                            make_robot(config.robot, (0.0, 0.0)).sensor_offset, NAME)
 
     def observe(state: Any) -> None:
         if not states:
             states.append(state)
         recorder(state)
+        history(state)
+        if viewer is not None:
+            viewer(state)
 
     t0 = time.perf_counter()
-    result = run_exploration(config, progress=True, observer=observe, interruptible=True)
+    try:
+        result = run_exploration(config, progress=True, observer=observe, interruptible=True)
+    finally:
+        if viewer is not None:
+            viewer.close(states[0] if states else None)
     wall = time.perf_counter() - t0
     if states:
         recorder.finish(states[0], result.stopped_because)
+        history.finish(states[0], result.stopped_because, result.trajectory_estimate)
     data = result.to_json()
     data["wall_time_s"] = round(wall, 3)
     write_result(out / "result.json", data)
@@ -69,6 +92,10 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
         times = dt * np.arange(len(result.trajectory_true))
         write_tum(out / "trajectory.tum", times, result.trajectory_estimate)
         write_tum(out / "trajectory_true.tum", times, result.trajectory_true)
+    elif states and history.failed is None:   # tracker poses: the history's believed ones
+        from ugw_slam.evaluation.trajectory import write_tum
+
+        write_tum(out / "trajectory.tum", *read_trajectory(out / HISTORY_FILE))
     snapshots = save_snapshots(recorder.frames, out)
     if not args.no_gif:
         write_gif(recorder.frames, out / "exploration.gif", progress=True)

@@ -3,9 +3,11 @@
 All adapters are simulated unless `--lab FILE.toml` names real ones (docs/hardware.md).
 Writes into --out: result.json (the `ugw explore` schema plus the recording: dataset,
 measurements_recorded, in_plate_area_m2, acquisition_faults, stop_detail), config.toml,
-dataset.h5 (or --dataset PATH) and Fig.-3.10 snapshots (snapshot_stepNNNN.png). A tqdm line
+dataset.h5 (or --dataset PATH), history.h5 (explorer.experiments.history) and Fig.-3.10
+snapshots (snapshot_stepNNNN.png). A tqdm line
 shows coverage (or, in the lab, the estimated in-plate area), measurements and the current
-goal; `--plot` opens a live map window when a display exists. Ctrl-C or SIGTERM stops the
+goal; `--plot` opens a live map window when a display exists, `--view` / `--save-view
+FILE.rrd` the Rerun viewer (docs/viewer.md). Ctrl-C or SIGTERM stops the
 robot, closes the dataset, writes result.json and exits with 130; a fault stop
 (`explorer.engine.result.FAULT_STOPS`) does the same and exits with 3 (docs/hardware.md,
 "Live loop").
@@ -14,7 +16,6 @@ robot, closes the dataset, writes result.json and exits with 130; a fault stop
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import time
@@ -24,7 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from explorer.cli.options import add_world_arguments, registered, world_overrides
+from explorer.cli.options import (
+    add_view_arguments,
+    add_world_arguments,
+    has_display,
+    open_viewer,
+    registered,
+    world_overrides,
+)
 from ugw_slam.core.config import Config
 
 NAME = "live"
@@ -35,7 +43,8 @@ WINDOW_BACKENDS = ("QtAgg", "TkAgg", "GTK4Agg", "GTK3Agg", "MacOSX")
 
 
 def add_live_arguments(parser: argparse.ArgumentParser) -> None:
-    """--lab, --dataset, --plot (shared with `ugw record`)."""
+    """--lab, --dataset, --plot, --no-figures, --view, --save-view (shared with `ugw
+    record`)."""
     g = parser.add_argument_group("live loop")
     g.add_argument("--lab", type=Path, metavar="FILE.toml",
                    help="lab TOML choosing real adapters ([lab] acquisition/pose/robot); "
@@ -46,6 +55,7 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--plot", action="store_true",
                    help="live map window (only when a display exists)")
     g.add_argument("--no-figures", action="store_true", help="skip the PNG snapshots")
+    add_view_arguments(parser)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,12 +70,6 @@ def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "strategy", None) is not None:
         out["explorer.strategy"] = args.strategy
     return out
-
-
-def has_display() -> bool:
-    """True when a window can be shown (an X11/Wayland display, or Windows/macOS)."""
-    return sys.platform in ("win32", "darwin") or bool(
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class LiveWindow:
@@ -136,19 +140,26 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
     sensor goals in the loop's frame)."""
     import explorer.experiments.plots as plots
     from explorer.cli.common import EXIT_OK, exit_code, write_result
+    from explorer.experiments.history import HISTORY_FILE, HistoryWriter
     from explorer.live import LiveRun, lab_adapters
     from ugw_slam.io.adapters.lab import LabSettings
 
     lab = LabSettings.from_toml(args.lab) if args.lab is not None else None
     dataset = args.dataset if args.dataset is not None else out / "dataset.h5"
     recorder = plots.FrameRecorder.for_run(config)
+    viewer = open_viewer(args, command)
     window = LiveWindow.open(recorder) if args.plot else None
+    history: HistoryWriter | None = None   # once the adapters' sensor offset is known
 
     def observe(state: Any) -> None:
         if not args.no_figures:
             recorder(state)
         if window is not None:
             window(state)
+        if viewer is not None:
+            viewer(state)
+        if history is not None:
+            history(state)
 
     with _SigtermAsInterrupt():
         adapters = lab_adapters(config, lab) if lab is not None else None
@@ -160,11 +171,17 @@ def run_live(args: argparse.Namespace, config: Config, out: Path, command: str,
             if adapters is not None:
                 adapters.close()
             raise
+        history = HistoryWriter(out / HISTORY_FILE, config, run.adapters.sensor_offset, command)
         t0 = time.perf_counter()
-        result = run.run(progress=True) if path is None else run.record(path, progress=True)
+        try:
+            result = run.run(progress=True) if path is None else run.record(path, progress=True)
+        finally:
+            if viewer is not None:
+                viewer.close(run.state)
         wall = time.perf_counter() - t0
     if window is not None:
         window.close()
+    history.finish(run.state, result.stopped_because)
     data = result.to_json()
     data["wall_time_s"] = round(wall, 3)
     write_result(out / "result.json", data)

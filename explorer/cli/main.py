@@ -37,6 +37,9 @@ SUBCOMMANDS: list[tuple[str, str, str]] = [
      "simulate one pulse-echo record and detect its first echo (like Fig. 3.9)"),
     ("explore", "explorer.cli.explore",
      "autonomous frontier exploration of a simulated plate (the main job)"),
+    ("export", "explorer.cli.export",
+     "write a run folder (its history.h5) or a recorded dataset as a ROS 2 bag (MCAP) for "
+     "Foxglove Studio, RViz and ros2 bag play"),
     ("process", "explorer.cli.process",
      "offline processing of a recorded dataset: echoes, plate estimate, grids, TUM trajectory"),
     ("simulate-dataset", "explorer.cli.simulate_dataset",

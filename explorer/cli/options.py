@@ -1,22 +1,30 @@
-"""Flags shared by the simulation subcommands (explore, benchmark): the simulated world.
+"""Flags shared by the simulation subcommands (explore, benchmark): the simulated world;
+and the viewer flags of explore, live and record.
 
 `add_world_arguments` adds --plate, --start (with an optional heading), --heading, --grid,
 --robot and --backend (all optional: a flag left out keeps the config file's value);
 `world_overrides` turns the given ones into dotted `Config.replace` overrides. Malformed
 values are usage errors (exit code 2). The choices of component flags are the names
-registered for their role (`registered`).
+registered for their role (`registered`). `add_view_arguments` adds --view and --save-view
+(refused as usage errors without the `viz` extra) and `open_viewer` makes their viewer.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from explorer.cli.common import plate_overrides
-from ugw_slam.core.errors import ConfigError, GeometryError
+from explorer.cli.common import one_line, plate_overrides
+from ugw_slam.core.errors import ConfigError, GeometryError, UgwError
 from ugw_slam.core.geometry import parse_plate_spec
 from ugw_slam.core.registry import registry
+
+if TYPE_CHECKING:
+    from explorer.experiments.viewer import RunViewer
 
 
 def registered(role: str) -> tuple[str, ...]:
@@ -96,3 +104,54 @@ def world_overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.backend is not None:
         out["backend.kind"] = args.backend
     return out
+
+
+class _NeedsViewer(argparse.Action):
+    """--view / --save-view: a usage error naming the fix when Rerun is not installed, so
+    that no run starts without the viewer it was asked for."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        from explorer.experiments.viewer import rerun_missing
+
+        missing = rerun_missing()
+        if missing is not None:
+            parser.error(f"{option_string}: {missing}")
+        setattr(namespace, self.dest, True if self.nargs == 0 else values)
+
+
+def add_view_arguments(parser: argparse.ArgumentParser) -> None:
+    """--view and --save-view (explore, live, record; docs/viewer.md)."""
+    g = parser.add_argument_group("viewer (Rerun; the viz extra)")
+    g.add_argument("--view", action=_NeedsViewer, nargs=0, default=False,
+                   help="show the run live in the Rerun viewer (spawned, or the one running)")
+    g.add_argument("--save-view", action=_NeedsViewer, type=Path, metavar="FILE.rrd",
+                   help="write the viewer's recording to FILE.rrd (open it with `rerun "
+                        "FILE.rrd`; refused if it exists, unless --overwrite)")
+
+
+def has_display() -> bool:
+    """True when a window can be shown (an X11/Wayland display, or Windows/macOS)."""
+    return sys.platform in ("win32", "darwin") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def open_viewer(args: argparse.Namespace, command: str) -> RunViewer | None:
+    """The viewer --view / --save-view ask for, None without them. Without a display
+    --view only says so on stderr; a --save-view file that exists (without --overwrite) or
+    cannot be created is a UgwError."""
+    spawn, save = bool(args.view), args.save_view
+    if save is not None and save.exists() and not args.overwrite:
+        raise UgwError(f"{save}: --save-view file exists; choose another or pass --overwrite")
+    if spawn and not has_display():
+        print(f"ugw {command}: --view: no display found (DISPLAY unset); not opening the "
+              "viewer (--save-view FILE.rrd keeps the recording)", file=sys.stderr)
+        spawn = False
+    if not spawn and save is None:
+        return None
+    from explorer.experiments.viewer import RunViewer
+
+    try:
+        return RunViewer(command, spawn=spawn, save=save)
+    except RuntimeError as exc:
+        raise UgwError(f"viewer: {one_line(exc)}") from None

@@ -27,8 +27,8 @@ from ugw_slam.io.adapters.frames import invert, planar_pose, planar_transform, t
 try:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-except ImportError as _exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError("the bag pose source needs rosbags: pip install 'ugw-slam[hardware]'"
+except ImportError as _exc:  # pragma: no cover - exercised only without rosbags
+    raise ImportError("the bag pose source needs rosbags (a dependency): pip install rosbags"
                       ) from _exc
 
 ALVAR_MARKERS = "ar_track_alvar_msgs/msg/AlvarMarkers"
