@@ -5,6 +5,9 @@
 - A too-long first echo that passed the echo gate widened the echo hull beyond the bottom
   edge for good, and prior seeds 9 and 12 drove the sensor 1.7–1.8 cm off the plate.
 - With those fixed, prior seed 12 flip-flopped between edge goals up to the 30 m limit.
+- With waves 8 % faster than the model (start echoes 0.185 m for 0.2 m), the safe region at
+  the start was a disk of 2.8 cm, no frontier point was Δ-approachable, and seed 10005
+  stopped after the three start measurements.
 """
 
 from explorer.sim.run import run_exploration
@@ -19,6 +22,12 @@ def test_a_start_near_two_edges_gets_away() -> None:
     r = _run(7, **{"explorer.max_distance": 1.5})
     assert r.coverage[-1] >= 0.6, (r.coverage[-1], r.stopped_because)
     assert r.stopped_because == "max_distance"
+
+
+def test_a_start_with_short_echoes_gets_away() -> None:
+    r = _run(10005, **{"simulation.velocity_scale": 1.08, "explorer.max_distance": 1.0})
+    assert r.coverage[-1] >= 0.4, (r.coverage[-1], r.stopped_because)
+    assert r.stopped_because == "max_distance" and r.min_edge_distance_m >= 0.12
 
 
 def test_a_too_long_echo_does_not_open_the_way_off_the_plate() -> None:

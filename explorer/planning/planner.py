@@ -264,8 +264,13 @@ class FrontierPlanner:
         if candidates.any():
             idx = np.flatnonzero(candidates)
             pts = fr.xy[idx]
-            ok = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts) >= ex.measure_step
-            candidates[idx[~ok]] = False  # approachable: a safe motion brings it Δ closer
+            closer = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts)
+            ok = closer >= ex.measure_step
+            if not ok.any() and self._small(safe):
+                ok = closer >= self.spec.cell
+            # approachable: a safe motion brings it Δ closer (a cell, while the safe region
+            # is small and no point is Δ-approachable: the start; docs/decisions.md)
+            candidates[idx[~ok]] = False
         self.unreachable = int(np.count_nonzero(fr.valid & ~candidates))
         plan = self._choose(fr, candidates, safe, sensor_xy, heading)
         if self.strategy.exhausted:
@@ -345,12 +350,16 @@ class FrontierPlanner:
             return
         idx = np.flatnonzero(near)
         safe = self.safe(sensor_xy)
-        small = np.count_nonzero(safe) * self.spec.cell**2 < np.pi * ex.rho**2
         ok = approachable(safe, self.spec, sensor_xy, fr.xy[idx],
-                          (1 if small else 3) * ex.measure_step, window=4 * ex.rho)
+                          (1 if self._small(safe) else 3) * ex.measure_step, window=4 * ex.rho)
         if not ok.all():
             bad = idx[~ok]
             self._mark(fr.rows[bad], fr.cols[bad], fr.xy[bad], sensor_xy)
+
+    def _small(self, safe: BoolArray) -> bool:
+        """The safe region is smaller than a disk of radius ρ: small because little is
+        known yet (the start), not because of an edge."""
+        return bool(np.count_nonzero(safe) * self.spec.cell**2 < np.pi * self.ex.rho**2)
 
     def goal_is_valid(self, goal: FloatArray) -> bool:
         """ValidPoints (R ≥ ρ, in-plate) for the current goal: repetitive re-checking."""
