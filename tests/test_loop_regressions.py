@@ -7,8 +7,11 @@
 - With those fixed, prior seed 12 flip-flopped between edge goals up to the 30 m limit.
 - With waves 8 % faster than the model (start echoes 0.185 m for 0.2 m), the safe region at
   the start was a disk of 2.8 cm, no frontier point was Δ-approachable, and seed 10005
-  stopped after the three start measurements.
+  stopped after the three start measurements; seed 10009 set every frontier point aside
+  within 11 measurements (5.6 % coverage).
 """
+
+import pytest
 
 from explorer.sim.run import run_exploration
 from ugw_slam.core.config import Config
@@ -24,8 +27,9 @@ def test_a_start_near_two_edges_gets_away() -> None:
     assert r.stopped_because == "max_distance"
 
 
-def test_a_start_with_short_echoes_gets_away() -> None:
-    r = _run(10005, **{"simulation.velocity_scale": 1.08, "explorer.max_distance": 1.0})
+@pytest.mark.parametrize("seed", [10005, 10009])
+def test_a_start_with_short_echoes_gets_away(seed: int) -> None:
+    r = _run(seed, **{"simulation.velocity_scale": 1.08, "explorer.max_distance": 1.0})
     assert r.coverage[-1] >= 0.4, (r.coverage[-1], r.stopped_because)
     assert r.stopped_because == "max_distance" and r.min_edge_distance_m >= 0.12
 

@@ -250,8 +250,11 @@ class FrontierPlanner:
         return path_clear(self.safe(sensor_xy), self.spec, points)
 
     # -- goals ----------------------------------------------------------------------------
-    def replan(self, sensor_xy: FloatArray, heading: float | None) -> Plan | str:
-        """Algorithm 2: frontiers → valid points → strategy → safe path; or a stop reason."""
+    def replan(self, sensor_xy: FloatArray, heading: float | None,
+               released: bool = False) -> Plan | str:
+        """Algorithm 2: frontiers → valid points → strategy → safe path; or a stop reason.
+        `released`: the set-aside points a small safe region can approach were let in
+        once already (`_release_small`)."""
         ex, mapper = self.ex, self.maps.mapper
         self.replans += 1
         estimate = self.estimate = mapper.estimate()
@@ -276,7 +279,9 @@ class FrontierPlanner:
         if self.strategy.exhausted:
             return STOP_LOW_GAIN
         if plan is None and self._readmit(fr, sensor_xy):
-            return self.replan(sensor_xy, heading)
+            return self.replan(sensor_xy, heading, released)
+        if plan is None and not released and self._release_small(fr, safe, sensor_xy):
+            return self.replan(sensor_xy, heading, True)
         return STOP_NO_VALID if plan is None else plan
 
     def _choose(self, fr: Frontiers, candidates: BoolArray, safe: BoolArray,
@@ -355,6 +360,22 @@ class FrontierPlanner:
         if not ok.all():
             bad = idx[~ok]
             self._mark(fr.rows[bad], fr.cols[bad], fr.xy[bad], sensor_xy)
+
+    def _release_small(self, fr: Frontiers, safe: BoolArray, sensor_xy: FloatArray) -> bool:
+        """No plan while the safe region is small: the set-aside valid points a safe motion
+        brings a cell closer lose their mark (the rule of the candidates there); True when
+        any did."""
+        if not self._small(safe):
+            return False
+        cells = self.set_aside.cells
+        marked = np.flatnonzero(fr.valid & cells[fr.rows, fr.cols])
+        if marked.size == 0:
+            return False
+        pts = fr.xy[marked]
+        closer = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts)
+        free = marked[closer >= self.spec.cell]
+        cells[fr.rows[free], fr.cols[free]] = False
+        return bool(free.size)
 
     def _small(self, safe: BoolArray) -> bool:
         """The safe region is smaller than a disk of radius ρ: small because little is
