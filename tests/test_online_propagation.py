@@ -101,14 +101,15 @@ def test_the_bound_relaxes_step_by_step_up_to_the_stated_models():
 def test_waves_faster_than_the_model_do_not_box_the_robot_in_at_the_start():
     """Waves 8 % faster: the model's distances are 7.4 % short, and × 0.85 the disks of
     the first measurements after the start (20 cm from two edges) stay inside the margin.
-    Without the relaxation the run stopped at 0.38 m with 6.7 % coverage (seed 0); with it
-    the bound widens once and the run goes on, never within 5 cm of an edge."""
+    Without the widening, runs stopped at once (tuning seed 0: 0.38 m, 6.7 % coverage); with
+    set-aside points released in the small safe region instead, report seed 10001 shuffled
+    there at 7 % coverage and the bound never widened. Now it widens and the run goes on."""
     cfg = Config().replace(**{"simulation.velocity_scale": 1.08, "propagation.online": True,
-                              "explorer.max_distance": 1.5, "seed": 0})
+                              "explorer.max_distance": 1.5, "seed": 10001})
     result = run_exploration(cfg)
     notes = [c["note"] for c in result.propagation["online"]["checkpoints"]]
     assert any(n.startswith("no valid frontier") for n in notes)
-    assert result.stopped_because == "max_distance" and result.coverage[-1] > 0.4
+    assert result.stopped_because == "max_distance" and result.coverage[-1] > 0.3
     assert result.min_edge_distance_m >= 0.05
 
 

@@ -364,8 +364,10 @@ class FrontierPlanner:
     def _release_small(self, fr: Frontiers, safe: BoolArray, sensor_xy: FloatArray) -> bool:
         """No plan while the safe region is small: the set-aside valid points a safe motion
         brings a cell closer lose their mark (the rule of the candidates there); True when
-        any did."""
-        if not self._small(safe):
+        any did. Not under a conservative bound (bound scale < 1): the engine widens that
+        first (`Explorer._relax`); released there, the points kept the sensor shuffling in
+        the small region, the bound never widened, and the run went on to its cap."""
+        if not self._small(safe) or self.maps.bound_scale < 1.0:
             return False
         cells = self.set_aside.cells
         marked = np.flatnonzero(fr.valid & cells[fr.rows, fr.cols])
