@@ -14,7 +14,7 @@ is reached through its module. They are imported on first use, so importing a su
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 __all__ = ["ExplorationResult", "PlanningContext", "Strategy", "load_result", "run_benchmark",
            "run_exploration", "table_markdown"]
@@ -34,17 +34,6 @@ if TYPE_CHECKING:
     from explorer.planning.strategies import PlanningContext, Strategy
     from explorer.sim.run import run_exploration
 else:
-    def __getattr__(name: str) -> Any:
-        """Import a public name from its home module on first use (`_HOMES`)."""
-        if name not in _HOMES:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        import importlib
+    from ugw_slam import lazy_exports
 
-        value = getattr(importlib.import_module(_HOMES[name]), name)
-        globals()[name] = value
-        return value
-
-
-def __dir__() -> list[str]:
-    """The module's names with the public ones not imported yet."""
-    return sorted({*globals(), *__all__})
+    __getattr__, __dir__ = lazy_exports(__name__, _HOMES)

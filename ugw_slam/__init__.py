@@ -12,6 +12,9 @@ is reached through its module. They are imported on first use, so importing a su
 
 from __future__ import annotations
 
+import importlib
+import sys
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 __all__ = ["Config", "ProcessResult", "load_config", "process_dataset", "register"]
@@ -25,18 +28,27 @@ if TYPE_CHECKING:
     from ugw_slam.core.config import Config, load_config
     from ugw_slam.core.registry import register
     from ugw_slam.offline import ProcessResult, process_dataset
-else:
-    def __getattr__(name: str) -> Any:
-        """Import a public name from its home module on first use (`_HOMES`)."""
-        if name not in _HOMES:
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-        import importlib
 
-        value = getattr(importlib.import_module(_HOMES[name]), name)
-        globals()[name] = value
+
+def lazy_exports(package: str, homes: Mapping[str, str]
+                 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """The module-level `__getattr__` and `__dir__` (PEP 562) of `package` for the public
+    names of `homes` (name → home module): a name is imported on first use and then kept.
+    Here, not in a submodule, so that importing the packages imports nothing else."""
+    module = sys.modules[package]
+
+    def __getattr__(name: str) -> Any:
+        if name not in homes:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(homes[name]), name)
+        setattr(module, name, value)
         return value
 
+    def __dir__() -> list[str]:
+        return sorted({*vars(module), *homes})
 
-def __dir__() -> list[str]:
-    """The module's names with the public ones not imported yet."""
-    return sorted({*globals(), *__all__})
+    return __getattr__, __dir__
+
+
+if not TYPE_CHECKING:
+    __getattr__, __dir__ = lazy_exports(__name__, _HOMES)
