@@ -10,6 +10,7 @@ from ugw_slam.core.geometry import (
     Plate,
     parse_plate_spec,
     plate_to_world,
+    robot_position,
     sensor_position,
     world_to_plate,
 )
@@ -67,3 +68,12 @@ def test_sensor_offset_rotates_with_yaw():
     poses = np.array([[0, 0, 0], [0, 0, np.pi]], dtype=float)
     np.testing.assert_allclose(sensor_position(poses, (0.32, 0.1)),
                                [[0.32, 0.1], [-0.32, -0.1]], atol=1e-12)
+
+
+def test_robot_position_inverts_the_sensor_offset():
+    rng = np.random.default_rng(4)
+    for x, y, yaw in rng.uniform([-1, -1, -np.pi], [1, 1, np.pi], (20, 3)):
+        s = sensor_position([x, y, yaw], (0.32, -0.05))
+        np.testing.assert_allclose(robot_position(s, yaw, (0.32, -0.05)), [x, y], atol=1e-12)
+    with pytest.raises(GeometryError, match="must be"):
+        robot_position([0.0, 0.0, 0.0], 0.0, (0.32, 0.0))

@@ -58,17 +58,14 @@ def dataset_run(path: Path, config: Config) -> tuple[Any, Any]:
     import numpy as np
 
     from ugw_slam.io.dataset import read_dataset
-    from ugw_slam.io.ros_export import BagRun, GridFrame, occupancy_values
+    from ugw_slam.io.ros_export import BagRun, GridFrame, echo_row, occupancy_values
     from ugw_slam.offline import process_dataset
     from ugw_slam.sensing.pipeline import ECHOES_KEPT
 
     ds = read_dataset(path)
     result = process_dataset(ds, config, backend=config.backend.kind, grid=config.explorer.grid)
-    echoes = np.full((result.n_processed, ECHOES_KEPT), np.nan)
-    for k, obs in enumerate(result.observations):
-        if obs.first_echo is not None:
-            found = (obs.first_echo, *obs.further_echoes)[:ECHOES_KEPT]
-            echoes[k, :len(found)] = found
+    echoes = np.array([echo_row(obs, ECHOES_KEPT) for obs in result.observations]
+                      ).reshape(result.n_processed, ECHOES_KEPT)
     spec, est = result.mapper.spec, result.plate_estimate
     grid = GridFrame(stamp=float(result.times[-1]), origin=spec.origin, cell=spec.cell,
                      values=occupancy_values(result.mapper.probability),

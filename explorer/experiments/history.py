@@ -17,7 +17,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import h5py
 import numpy as np
@@ -26,10 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 from explorer.engine.explorer import LoopState
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import DatasetError
+from ugw_slam.core.geometry import robot_position
+from ugw_slam.io.ros_export import BagRun, GridFrame, echo_row, occupancy_values
 from ugw_slam.sensing.pipeline import ECHOES_KEPT
-
-if TYPE_CHECKING:
-    from ugw_slam.io.ros_export import BagRun, GridFrame
 
 FloatArray = NDArray[np.float64]
 
@@ -159,18 +158,11 @@ class HistoryWriter:
         k = self._count
         self._count += 1
         xy = np.asarray(state.believed[-1], dtype=float)
-        c, s = np.cos(state.heading), np.sin(state.heading)
-        body = xy - np.array([c * self.offset[0] - s * self.offset[1],
-                              s * self.offset[0] + c * self.offset[1]])
-        echoes = np.full(ECHOES_KEPT, np.nan)
-        obs = state.observation
-        if obs is not None and obs.first_echo is not None:
-            found = (obs.first_echo, *obs.further_echoes)[:ECHOES_KEPT]
-            echoes[:len(found)] = found
+        body = robot_position(xy, state.heading, self.offset)
         row: dict[str, ArrayLike] = {
             "time": k * self.dt, "distance": state.distance, "sensor_xy": xy,
             "heading": state.heading, "pose": [body[0], body[1], state.heading],
-            "echoes": echoes,
+            "echoes": echo_row(state.observation, ECHOES_KEPT),
             "record": _fitted(state.record, self._samples)}
         if "measurements/true_sensor_xy" in self._rows:
             row["true_sensor_xy"] = state.trajectory[-1]
@@ -206,8 +198,6 @@ class HistoryWriter:
 
     def _grid(self, state: LoopState) -> None:
         """Write the grid's cells and frontiers; hold its row for the next block."""
-        from ugw_slam.io.ros_export import occupancy_values
-
         spec = state.mapper.spec
         cells = occupancy_values(state.mapper.probability)
         fr = state.frontiers
@@ -264,8 +254,6 @@ def read_trajectory(path: str | Path) -> tuple[FloatArray, FloatArray]:
 
 
 def _grid_frames(f: h5py.File) -> Iterator[GridFrame]:
-    from ugw_slam.io.ros_export import GridFrame
-
     g = f["grids"]
     rows = {name: g[name][()] for name in _GRID_ROWS}
     for i in range(len(rows["step"])):
@@ -316,8 +304,6 @@ def _open_file(path: Path) -> h5py.File:
 def open_history(path: str | Path) -> Iterator[BagRun]:
     """The history at `path` as the bag export's `BagRun` (records read row by row while
     the context is open); DatasetError naming the file for anything else."""
-    from ugw_slam.io.ros_export import BagRun
-
     path = Path(path)
     with _open_file(path) as f:
         m = f["measurements"]

@@ -327,7 +327,7 @@ class RunViewer:
             signal = [np.column_stack([r, scale * obs.correlation]),
                       np.column_stack([r, scale * obs.envelope])]
             if obs.first_echo is not None:
-                echoes = [float(obs.first_echo), *obs.further_echoes]
+                echoes = [float(d) for d in obs.echoes]
                 rows["metrics/first_echo_m"].add(step, mm, ([echoes[0]],))
         rows["world/echo"].add(step, mm, ([xy] * len(echoes), [np.array([d, d]) for d in echoes]))
         rows["echo/signal"].add(step, mm, (signal,))

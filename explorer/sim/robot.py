@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.config import BackendConfig, RobotConfig
 from ugw_slam.core.errors import ConfigError
-from ugw_slam.core.geometry import as_points, sensor_position, wrap_angle
+from ugw_slam.core.geometry import as_points, robot_position, sensor_position, wrap_angle
 from ugw_slam.core.registry import Registry
 from ugw_slam.core.se2 import between
 
@@ -241,9 +241,7 @@ def place_particle(config: RobotConfig, sensor_xy: FloatArray, yaw: float) -> Pa
 def place_unicycle(config: RobotConfig, sensor_xy: FloatArray, yaw: float) -> UnicycleRobot:
     """A differential drive with the sensor at robot.sensor_offset_x/y."""
     offset = np.array([config.sensor_offset_x, config.sensor_offset_y])
-    c, sn = np.cos(yaw), np.sin(yaw)
-    centre = sensor_xy - np.array([c * offset[0] - sn * offset[1],
-                                   sn * offset[0] + c * offset[1]])
+    centre = robot_position(sensor_xy, yaw, offset)
     return UnicycleRobot(np.array([centre[0], centre[1], yaw]), offset,
                          max_speed=config.max_speed,
                          max_turn_rate=np.deg2rad(config.max_turn_rate_deg),

@@ -208,6 +208,17 @@ def world_to_plate(points: ArrayLike, angle: float, origin: ArrayLike) -> FloatA
     return (p - as_points(origin, "origin")[0]) @ rotation(angle)
 
 
+def robot_position(sensor_xy: ArrayLike, yaw: float, offset: ArrayLike) -> FloatArray:
+    """The robot's position whose sensor (pose ∘ offset, `sensor_position`) is at
+    `sensor_xy` (2,) with heading `yaw`."""
+    xy, o = _real(sensor_xy, "sensor position"), _real(offset, "sensor offset")
+    if xy.shape != (2,) or o.shape != (2,):
+        raise GeometryError(f"sensor position and offset must be (2,), got {xy.shape}, "
+                            f"{o.shape}")
+    c, s = np.cos(yaw), np.sin(yaw)
+    return xy - np.array([c * o[0] - s * o[1], s * o[0] + c * o[1]])
+
+
 def sensor_position(pose: ArrayLike, offset: ArrayLike = (0.0, 0.0)) -> FloatArray:
     """Sensor position(s) = pose ∘ offset; pose (3,) or (N, 3) → (2,) or (N, 2)."""
     x = _real(pose, "pose")

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.errors import DatasetError
+from ugw_slam.sensing.observation import EchoObservation
 
 FloatArray = NDArray[np.float64]
 
@@ -72,6 +73,15 @@ def occupancy_values(probability: ArrayLike) -> NDArray[np.int8]:
     out = np.clip(np.rint(100.0 * p), 0, 100).astype(np.int8)
     out[p == PRIOR] = -1
     return np.asarray(out, dtype=np.int8)
+
+
+def echo_row(obs: EchoObservation | None, n: int) -> FloatArray:
+    """The detected distances of one measurement as the /echoes row: the first `n` of
+    `EchoObservation.echoes`, NaN after them (NaN throughout for none)."""
+    row = np.full(n, np.nan)
+    found = () if obs is None else obs.echoes[:n]
+    row[:len(found)] = found
+    return row
 
 
 @dataclass(frozen=True)

@@ -25,5 +25,10 @@ class EchoObservation:
     further_echoes: tuple[float, ...] = ()
 
     @property
+    def echoes(self) -> tuple[float, ...]:
+        """The first echo and the further ones, nearest first; () without a first echo."""
+        return () if self.first_echo is None else (self.first_echo, *self.further_echoes)
+
+    @property
     def r_step(self) -> float:
         return float(self.r_grid[1] - self.r_grid[0])
