@@ -267,7 +267,7 @@ class FrontierPlanner:
         if candidates.any():
             idx = np.flatnonzero(candidates)
             pts = fr.xy[idx]
-            closer = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts)
+            closer = self._closer(sensor_xy, pts)
             ok = closer >= ex.measure_step
             if not ok.any() and self._small(safe):
                 ok = closer >= self.spec.cell
@@ -373,11 +373,14 @@ class FrontierPlanner:
         marked = np.flatnonzero(fr.valid & cells[fr.rows, fr.cols])
         if marked.size == 0:
             return False
-        pts = fr.xy[marked]
-        closer = np.hypot(*(pts - sensor_xy).T) - self.gap(sensor_xy, pts)
-        free = marked[closer >= self.spec.cell]
+        free = marked[self._closer(sensor_xy, fr.xy[marked]) >= self.spec.cell]
         cells[fr.rows[free], fr.cols[free]] = False
         return bool(free.size)
+
+    def _closer(self, sensor_xy: FloatArray, points: FloatArray) -> FloatArray:
+        """How much closer to each point a safe motion can bring the sensor: its distance
+        less the gap from the safe component (`gap`)."""
+        return np.hypot(*(points - sensor_xy).T) - self.gap(sensor_xy, points)
 
     def _small(self, safe: BoolArray) -> bool:
         """The safe region is smaller than a disk of radius ρ: small because little is

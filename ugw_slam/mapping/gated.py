@@ -150,11 +150,15 @@ class GatedMaps:
                 self.clearance.unvote(k)
             else:
                 self.clearance.update(at[k], echo, short=short, tag=k, scale=scale)
+        self._rebuild_mapper(at)
+        return True
+
+    def _rebuild_mapper(self, at: FloatArray) -> None:
+        """The mapper anew at `at` from the echoes the rebuilt bound kept; a new version."""
         self.mapper.rebuild(at, self._kept_echoes())
         self.clearance.spec = self.mapper.spec
         self.stale = False
         self.version += 1
-        return True
 
     def _kept_echoes(self) -> list[EchoObservation]:
         """The gated observations, less the echoes the bound retracted or took the vote of."""
@@ -183,10 +187,7 @@ class GatedMaps:
             verdicts[k] = self._offer(at[k], observations[k], k, scales[k])
             self.rejected += verdicts[k].dropped + verdicts[k].retracted
         self.gated = [_as_gated(obs, verdicts[k]) for k, obs in enumerate(observations)]
-        self.mapper.rebuild(at, self._kept_echoes())
-        self.clearance.spec = self.mapper.spec
-        self.stale = False
-        self.version += 1
+        self._rebuild_mapper(at)
 
     def bound_scale_at(self, point: ArrayLike) -> float:
         """The bound's echo scale that holds at `point`: 1 within the start measurements'
