@@ -209,3 +209,31 @@ def test_initialize_before_any_measurement() -> None:
     fg.add((0.02, 0.0, 0.0), 0.2)
     assert fg.echoes_used == 2
     np.testing.assert_allclose(fg.poses()[:, :2], [[0.22, 0.2], [0.24, 0.2]], atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_echoes_distance_scale_is_estimated_through_the_sensor_offset(seed: int) -> None:
+    """Waves 10 % slower than the model (every echo 1/0.9 of the true distance) and +4 %
+    odometry scale: the turns in place swing the sensor, 32 cm from the rotation centre, by a
+    length the wheels do not scale, so κ (echo_scale_sigma) separates from the odometry
+    bias. Seeds 0/1/2: κ̂ 0.892/0.895/0.896 ± 0.005, ATE 5.3/3.6/5.0 mm, corners
+    7.1/3.5/8.2 mm; without κ 34–36 mm and 86–94 mm. Without the offset nothing fixes the
+    length scale but the odometry's prior: σ_κ stays 0.057–0.064."""
+    plate, drive = loop_drive(CFG, np.random.default_rng(seed), scale_bias=0.04,
+                              echo_scale=0.9)
+    fg = FactorGraphBackend(CFG, OFFSET, drive.start, echo_scale_sigma=0.15)
+    plain = FactorGraphBackend(CFG, OFFSET, drive.start)
+    for backend in (fg, plain):
+        run(backend, plate, drive)
+    kappa, sigma = fg.echo_scale()
+    assert kappa == pytest.approx(0.9, abs=0.015) and sigma <= 0.01
+    e, p = errors(fg, plate, drive), errors(plain, plate, drive)
+    assert e["ate"] <= 0.01 and e["corner"] <= 0.015
+    assert p["ate"] > 0.025 and p["corner"] > 0.05
+    assert plain.echo_scale() is None
+
+    _, still = loop_drive(CFG, np.random.default_rng(seed), offset=(0.0, 0.0),
+                          scale_bias=0.04, echo_scale=0.9)
+    particle = FactorGraphBackend(CFG, (0.0, 0.0), still.start, echo_scale_sigma=0.15)
+    run(particle, plate, still)
+    assert particle.echo_scale()[1] >= 0.04

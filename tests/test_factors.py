@@ -23,7 +23,12 @@ from ugw_slam.estimation.echo_model import (
     rectangle_plate,
     sensor_edge_distances,
 )
-from ugw_slam.estimation.factors import biased_odometry_factor, checked, echo_range_factor
+from ugw_slam.estimation.factors import (
+    biased_odometry_factor,
+    checked,
+    echo_range_factor,
+    scaled_echo_range_factor,
+)
 from ugw_slam.estimation.odometry_model import biased_odometry_error, correct_increment
 
 X, L = gtsam.symbol("x", 7), gtsam.symbol("l", 0)
@@ -142,6 +147,13 @@ def _odometry_values(a: gtsam.Pose2, b: gtsam.Pose2, bias: np.ndarray) -> gtsam.
     return v
 
 
+def _numerical_jacobian3(h, a, b, c) -> np.ndarray:
+    """gtsam's numerical derivatives of h(a, b, c) by each argument, side by side."""
+    return np.hstack([numericalDerivative31(h, a, b, c, 1e-6),
+                      numericalDerivative32(h, a, b, c, 1e-6),
+                      numericalDerivative33(h, a, b, c, 1e-6)])
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_biased_odometry_jacobians_match_numerical_derivative(seed: int) -> None:
     rng = np.random.default_rng(200 + seed)
@@ -154,9 +166,7 @@ def test_biased_odometry_jacobians_match_numerical_derivative(seed: int) -> None
     def h(p: gtsam.Pose2, q: gtsam.Pose2, bb: np.ndarray) -> np.ndarray:
         return factor.unwhitenedError(_odometry_values(p, q, bb))
 
-    numeric = np.hstack([numericalDerivative31(h, a, b, bias, 1e-6),
-                         numericalDerivative32(h, a, b, bias, 1e-6),
-                         numericalDerivative33(h, a, b, bias, 1e-6)])
+    numeric = _numerical_jacobian3(h, a, b, bias)
     jacobian, _ = factor.linearize(_odometry_values(a, b, bias)).jacobian()
     assert jacobian.shape == (3, 8)  # columns x_{i−1} (3), x_i (3), bias (2)
     np.testing.assert_allclose(jacobian, numeric, atol=1e-7)
@@ -176,3 +186,38 @@ def test_biased_odometry_error_is_zero_for_the_biased_report() -> None:
     e0, *_ = biased_odometry_error(a, b, np.zeros(2), measured)  # unexplained by zero bias
     np.testing.assert_allclose(e0, [-0.04 * u[0], -0.04 * u[1], -bias[1] * 1.04 * np.hypot(
         *u[:2])], atol=1e-12)
+
+
+K = gtsam.symbol("k", 0)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_scaled_echo_range_jacobians_match_numerical_derivative(seed: int) -> None:
+    pose, m, offset, edge, d = _random_case(np.random.default_rng(300 + seed))
+    kappa = np.array([np.random.default_rng(seed).uniform(0.8, 1.2)])
+    factor = scaled_echo_range_factor(X, L, K, d, edge, offset, UNIT)
+
+    def values(p: gtsam.Pose2, mm: np.ndarray, k: np.ndarray) -> gtsam.Values:
+        v = _values(p, mm)
+        v.insert(K, k)
+        return v
+
+    def h(p: gtsam.Pose2, mm: np.ndarray, k: np.ndarray) -> np.ndarray:
+        return factor.unwhitenedError(values(p, mm, k))
+
+    numeric = _numerical_jacobian3(h, pose, m, kappa)
+    jacobian, _ = factor.linearize(values(pose, m, kappa)).jacobian()
+    assert jacobian.shape == (1, 9)  # columns pose (3), plate (5), κ (1)
+    np.testing.assert_allclose(jacobian, numeric, atol=1e-7)
+    # e = h/κ − d: the unscaled residual of the same echo, over κ
+    plain = echo_range_factor(X, L, kappa[0] * d, edge, offset, UNIT)
+    assert h(pose, m, kappa)[0] == pytest.approx(
+        plain.unwhitenedError(_values(pose, m))[0] / kappa[0], abs=1e-12)
+
+
+def test_scaled_echo_range_factor_rejects_a_non_positive_scale() -> None:
+    factor = scaled_echo_range_factor(X, L, K, 0.2, 0, (0.0, 0.0), UNIT)
+    v = _values(gtsam.Pose2(), np.array([0.0, 1.0, 1.0, 1.0, 1.0]))
+    v.insert(K, np.array([0.0]))
+    with pytest.raises(GeometryError, match="distance scale must be positive"):
+        factor.unwhitenedError(v)

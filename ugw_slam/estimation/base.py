@@ -58,6 +58,20 @@ class PoseBackend(Protocol):
         ...
 
 
+@runtime_checkable
+class EchoScaleBackend(PoseBackend, Protocol):
+    """A pose backend that also estimates the echoes' distance scale κ (true distance = κ ·
+    the stated model's)."""
+
+    def echo_scale(self) -> tuple[float, float] | None:
+        """(κ̂, its std), or None when not modelled or before the first measurement."""
+        ...
+
+    def initialize_plate(self, plate: Plate, echo_scale: float | None = None) -> None:
+        """Seed the landmark from a rectangle estimated with the echoes times `echo_scale`."""
+        ...
+
+
 def as_increment(increment: ArrayLike) -> FloatArray:
     """Validate an odometry increment (dx, dy, dyaw) in the robot frame."""
     return as_pose(increment, "odometry_increment")

@@ -1,5 +1,5 @@
 """Factor-graph SLAM backend: gtsam iSAM2 over Pose2 poses, one rectangle landmark and the
-run's odometry bias.
+run's odometry bias, and with online propagation the echoes' distance scale.
 
 Variables: x_i (Pose2) per measurement; the landmark m = (θ0, r0, r1, r2, r3) (Vector5), edge
 k the line (r_k, θ0 + kπ/2) with outward normal (eq. 3.5, docs/dataset-format.md); the odometry bias
@@ -7,7 +7,10 @@ k the line (r_k, θ0 + kπ/2) with outward normal (eq. 3.5, docs/dataset-format.
 Pose2 priors on the first pose (start ∘ first increment) and on every external (AR-tag /
 tracker) pose; per increment a biased odometry factor on (x_{i−1}, x_i, β), std from
 `odometry_sigmas`, and one prior N(0, diag(bias_scale_sigma, bias_heading_sigma_deg_per_m)²)
-on β (BetweenFactorPose2 with backend.odometry_bias false); a prior on m from the first
+on β (BetweenFactorPose2 with backend.odometry_bias false); with `echo_scale_sigma` the
+echoes' distance scale κ (Vector1: true distance = κ · the stated model's) with a prior
+N(1, σ_κ²), on which every echo-range factor then depends ((r_k − (x_i ∘ o)·n_k)/κ − d, first
+echoes only); a prior on m from the first
 `initialize_plate`; echo-range factors r_k − (x_i ∘ o)·n_k − d with a robust kernel
 (backend.robust_kernel, Cauchy by default), associated by `echo_model.associate` and gated
 per edge by |h_k − d| ≤ echo_gate + gate_sigmas·σ(r_k), σ(r_k) from the landmark's marginal;
@@ -41,15 +44,22 @@ from ugw_slam.estimation.echo_model import (
     rectangle_plate,
     seen_edges,
 )
-from ugw_slam.estimation.factors import biased_odometry_factor, echo_range_factor
+from ugw_slam.estimation.factors import (
+    biased_odometry_factor,
+    echo_range_factor,
+    scaled_echo_range_factor,
+)
 from ugw_slam.estimation.odometry_model import correct_increment
 
 PLATE_KEY = gtsam.symbol("l", 0)
 BIAS_KEY = gtsam.symbol("b", 0)
+SCALE_KEY = gtsam.symbol("k", 0)
 #: iSAM2 relinearisation threshold of the odometry scale bias; the heading drift enters the
 #: odometry residual linearly and is never relinearised (each relinearisation of the bias
 #: relinearises every odometry factor)
 BIAS_RELINEARIZE_SCALE = 0.01
+#: … and of the echoes' distance scale κ: a 0.1 % change moves a 1 m echo by 1 mm
+SCALE_RELINEARIZE = 0.001
 
 
 def pose_key(i: int) -> int:
@@ -70,8 +80,10 @@ class FactorGraphBackend:
     name = "factor-graph"
 
     def __init__(self, config: BackendConfig, sensor_offset: ArrayLike = (0.0, 0.0),
-                 initial_pose: ArrayLike = (0.0, 0.0, 0.0), robust: bool = True) -> None:
+                 initial_pose: ArrayLike = (0.0, 0.0, 0.0), robust: bool = True,
+                 echo_scale_sigma: float | None = None) -> None:
         self.config = config
+        self.echo_scale_sigma = echo_scale_sigma
         self.offset = as_offset(sensor_offset)
         self._start = as_pose(initial_pose, "initial_pose")
         params = gtsam.ISAM2Params()
@@ -82,6 +94,8 @@ class FactorGraphBackend:
         thresholds.insert(("l", np.array([math.radians(config.relinearize_plate_theta_deg)]
                                          + [1e9] * 4)))
         thresholds.insert(("b", np.array([BIAS_RELINEARIZE_SCALE, 1e9])))
+        # linear in κ, but the robust kernel weighs each echo at the linearisation point
+        thresholds.insert(("k", np.array([SCALE_RELINEARIZE])))
         params.setRelinearizeThreshold(thresholds)
         params.relinearizeSkip = config.relinearize_skip
         self._isam = gtsam.ISAM2(params)
@@ -108,9 +122,11 @@ class FactorGraphBackend:
     @classmethod
     def from_config(cls, config: Config, initial_pose: ArrayLike = (0.0, 0.0, 0.0),
                     robust: bool = True) -> FactorGraphBackend:
-        """Backend section for the noise, robot section for the sensor offset."""
+        """Backend section for the noise, robot section for the sensor offset; with
+        propagation.online the distance scale κ with σ_κ = propagation.online_prior."""
+        p = config.propagation
         return cls(config.backend, (config.robot.sensor_offset_x, config.robot.sensor_offset_y),
-                   initial_pose, robust)
+                   initial_pose, robust, p.online_prior if p.online else None)
 
     # -- measurements ---------------------------------------------------------------
     def add(self, odometry_increment: ArrayLike, echo_m: float | ArrayLike | None,
@@ -128,6 +144,11 @@ class FactorGraphBackend:
             if self.config.odometry_bias:
                 graph.add(gtsam.PriorFactorVector(BIAS_KEY, np.zeros(2), self._bias_noise))
                 values.insert(BIAS_KEY, np.zeros(2))
+            if self.echo_scale_sigma is not None:
+                graph.add(gtsam.PriorFactorVector(SCALE_KEY, np.ones(1),
+                                                  gtsam.noiseModel.Isotropic.Sigma(
+                                                      1, self.echo_scale_sigma)))
+                values.insert(SCALE_KEY, np.ones(1))
         else:
             noise = gtsam.noiseModel.Diagonal.Sigmas(odometry_sigmas(u, self.config))
             if self.config.odometry_bias:
@@ -147,18 +168,21 @@ class FactorGraphBackend:
         self._n += 1
         self._poses_cache = None
 
-    def initialize_plate(self, plate: Plate) -> None:
+    def initialize_plate(self, plate: Plate, echo_scale: float | None = None) -> None:
         """Insert the landmark with a prior at `plate` (a rectangle) and attach the stored
-        echoes. Only the first call counts: later rectangle estimates are built from the
-        backend's own poses and would count the same echoes twice."""
+        echoes, associated at the distance scale `echo_scale` the rectangle was estimated
+        with (default: the current κ̂; before the landmark nothing has informed κ). Only the
+        first call counts: later rectangle estimates are built from the backend's own poses
+        and would count the same echoes twice."""
         if self._has_plate:
             return
         m0 = rectangle_params(plate)
         cfg = self.config
         poses = self.poses()
+        kappa = self._scale() if echo_scale is None else float(echo_scale)
         index = [i for i, _ in self._pending]
         seen = seen_edges(sensor_position(poses[index], self.offset).reshape(-1, 2),
-                          [e[0] for _, e in self._pending], m0, cfg.echo_gate,
+                          [kappa * e[0] for _, e in self._pending], m0, cfg.echo_gate,
                           cfg.seen_edge_echoes)
         sigmas = plate_prior_sigmas(seen, cfg.plate_prior_theta_sigma_deg,
                                     cfg.plate_prior_sigma, cfg.unseen_edge_sigma)
@@ -167,7 +191,7 @@ class FactorGraphBackend:
                                           gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
         gates = cfg.echo_gate + cfg.gate_sigmas * sigmas[1:]
         for i, echoes in self._pending:
-            self._add_echo_factors(graph, i, poses[i], m0, echoes, gates)
+            self._add_echo_factors(graph, i, poses[i], m0, echoes, gates, kappa)
         self._pending = []
         values = gtsam.Values()
         values.insert(PLATE_KEY, m0)
@@ -182,13 +206,24 @@ class FactorGraphBackend:
         return self.config.echo_gate + self.config.gate_sigmas * np.sqrt(var)
 
     def _add_echo_factors(self, graph: gtsam.NonlinearFactorGraph, i: int, pose: FloatArray,
-                          m: FloatArray, echoes: FloatArray, gates: FloatArray) -> None:
+                          m: FloatArray, echoes: FloatArray, gates: FloatArray,
+                          kappa: float | None = None) -> None:
+        """Echo-range factors of measurement i, associated at distance scale `kappa`
+        (default: the current κ̂); with κ estimated, of the first echo only (further echoes
+        made the corners worse: docs/decisions.md, "the echoes' distance scale")."""
         cfg = self.config
-        pairs = associate(sensor_position(pose, self.offset), m, echoes, gates,
-                          cfg.further_echoes, cfg.missed_echo_gate, cfg.further_echo_gate)
+        kappa = self._scale() if kappa is None else kappa
+        further = cfg.further_echoes and self.echo_scale_sigma is None
+        pairs = associate(sensor_position(pose, self.offset), m, kappa * echoes, gates,
+                          further, cfg.missed_echo_gate, cfg.further_echo_gate)
         for edge, d in pairs:
-            graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
-                                        self._echo_noise))
+            if self.echo_scale_sigma is None:
+                graph.add(echo_range_factor(pose_key(i), PLATE_KEY, d, edge, self.offset,
+                                            self._echo_noise))
+            else:
+                graph.add(scaled_echo_range_factor(pose_key(i), PLATE_KEY, SCALE_KEY,
+                                                   d / kappa, edge, self.offset,
+                                                   self._echo_noise))
         self.echoes_used += len(pairs)
         self.echoes_rejected += len(echoes) - len(pairs)
 
@@ -213,6 +248,26 @@ class FactorGraphBackend:
         if not (self.config.odometry_bias and self._n):
             return None
         return np.asarray(self._isam.calculateEstimateVector(BIAS_KEY), dtype=float)
+
+    def echo_scale(self) -> tuple[float, float] | None:
+        """Estimated distance scale κ of the echoes and its marginal std; None when not
+        modelled or before the first measurement."""
+        if self.echo_scale_sigma is None or not self._n:
+            return None
+        return self._scale(), self._scale_sigma()
+
+    def _scale_sigma(self) -> float:
+        """Marginal std of κ (its prior's before the first measurement)."""
+        if self.echo_scale_sigma is None:
+            return 0.0
+        if not self._n:
+            return self.echo_scale_sigma
+        return math.sqrt(max(float(self._isam.marginalCovariance(SCALE_KEY)[0, 0]), 0.0))
+
+    def _scale(self) -> float:
+        if self.echo_scale_sigma is None or not self._n:
+            return 1.0
+        return float(self._isam.calculateEstimateVector(SCALE_KEY)[0])
 
     def _plate_params(self) -> FloatArray:
         return np.asarray(self._isam.calculateEstimateVector(PLATE_KEY), dtype=float)

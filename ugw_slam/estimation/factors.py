@@ -1,11 +1,17 @@
-"""gtsam factors of the factor-graph backend: the echo-range factor and the biased odometry
-factor (the only custom ones).
+"""gtsam factors of the factor-graph backend: the echo-range factor, with or without the
+echoes' distance scale, and the biased odometry factor (the only custom ones).
 
 Echo-range factor between a pose x_i (Pose2) and the rectangle landmark m = (θ0, r0..r3)
 (Vector5, see echo_model): residual e = h_k(x_i, m) − d = r_k − (x_i ∘ o)·n_k − d for the
 associated edge k and measured echo d, with the analytic Jacobians of echo_model.echo_range
 (Pose2 tangent: gtsam's retract x ∘ Exp(ξ), ξ = (v_x, v_y, ω)). The rectangle landmark keeps
 the four edges perpendicular by construction, so no perpendicularity factors are needed.
+
+Scaled echo-range factor, the same on (x_i, m, κ) with κ (Vector1) the echoes' distance
+scale (true distance = κ · the distance the stated propagation model gives): e = h_k/κ − d,
+in the measured distance's units, so that its noise does not shrink with the map (with
+e = h_k − κ·d a map scaled by α < 1 would explain every echo error α times better);
+∂e/∂κ = −h_k/κ², the other Jacobians those of h_k over κ.
 
 Biased odometry factor between x_{i−1}, x_i (Pose2) and the run's odometry bias β = (s, ω)
 (Vector2): residual ĥ(x_{i−1}, x_i, β) − û of odometry_model (scale and heading drift).
@@ -80,6 +86,27 @@ def echo_range_factor(pose_key: int, plate_key: int, echo_m: float, edge: int,
     evaluate = echo_range_evaluator(pose_key, plate_key, echo_m, edge, offset)
     return gtsam.CustomFactor(noise, [pose_key, plate_key],
                               checked(evaluate, (3, N_PLATE), "echo-range factor"))
+
+
+def scaled_echo_range_factor(pose_key: int, plate_key: int, scale_key: int, echo_m: float,
+                             edge: int, offset: ArrayLike,
+                             noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """The echo-range factor with the distance scale κ: e = (r_k − (x ∘ o)·n_k)/κ − d on
+    (Pose2, Vector5 rectangle, Vector1 κ)."""
+    unscaled = echo_range_evaluator(pose_key, plate_key, 0.0, edge, offset)
+    d = float(echo_m)
+
+    def evaluate(values: gtsam.Values) -> FactorResult:
+        (h,), (j_pose, j_plate) = unscaled(values)
+        kappa = float(values.atVector(scale_key)[0])
+        if not kappa > 0.0:
+            raise GeometryError(f"scaled echo-range factor: distance scale must be positive, "
+                                f"got {kappa}")
+        return (np.array([h / kappa - d]),
+                [j_pose / kappa, j_plate / kappa, np.array([[-h / kappa**2]])])
+
+    return gtsam.CustomFactor(noise, [pose_key, plate_key, scale_key],
+                              checked(evaluate, (3, N_PLATE, 1), "scaled echo-range factor"))
 
 
 def biased_odometry_factor(from_key: int, to_key: int, bias_key: int, measured: ArrayLike,

@@ -62,12 +62,14 @@ def synthetic_drive(plate: Plate, start: ArrayLike, waypoints: ArrayLike, offset
                     noise: BackendConfig, rng: np.random.Generator, *, step: float = 0.02,
                     turn_step_deg: float = 10.0, echo_sigma: float = 0.003,
                     outlier_rate: float = 0.0, outlier_range: tuple[float, float] = (0.02, 1.5),
-                    scale_bias: float = 0.0, yaw_bias_deg_per_m: float = 0.0) -> SyntheticDrive:
+                    scale_bias: float = 0.0, yaw_bias_deg_per_m: float = 0.0,
+                    echo_scale: float = 1.0) -> SyntheticDrive:
     """Drive the waypoints; odometry increments get zero-mean Gaussian errors with the stds of
     `odometry_sigmas(noise)` plus optional systematic errors (translation scaled by
     1 + scale_bias, yaw_bias_deg_per_m·length added to dyaw); the echo is the true
-    sensor-to-nearest-edge distance + N(0, σ²), replaced by a uniform draw from
-    `outlier_range` for a share `outlier_rate`."""
+    sensor-to-nearest-edge distance over `echo_scale` (a model whose waves are 1/echo_scale
+    times the true speed) + N(0, σ²), replaced by a uniform draw from `outlier_range` for a
+    share `outlier_rate`."""
     o = as_offset(offset)
     start = as_pose(start, "start")
     poses = waypoint_path(start, waypoints, step, turn_step_deg)
@@ -81,7 +83,8 @@ def synthetic_drive(plate: Plate, start: ArrayLike, waypoints: ArrayLike, offset
         bias = np.array([scale_bias * u[0], scale_bias * u[1],
                          math.radians(yaw_bias_deg_per_m) * math.hypot(u[0], u[1])])
         odometry[i] = u + bias + rng.normal(0.0, odometry_sigmas(u, noise))
-    echoes = plate.signed_distance(sensors) + rng.normal(0.0, echo_sigma, len(poses))
+    echoes = (plate.signed_distance(sensors) / echo_scale
+              + rng.normal(0.0, echo_sigma, len(poses)))
     outlier = rng.random(len(poses)) < outlier_rate
     echoes[outlier] = rng.uniform(*outlier_range, int(outlier.sum()))
     return SyntheticDrive(start, poses, odometry, np.abs(echoes), outlier)
