@@ -13,7 +13,7 @@ import pytest
 from explorer.sim.run import build, result_of, run_exploration
 from ugw_slam.core.config import Config
 from ugw_slam.estimation.calibration import a0_group_velocity
-from ugw_slam.estimation.online import AGREEMENT, MIN_PATH, OnlinePropagation
+from ugw_slam.estimation.online import AGREEMENT, MIN_PATH, RELAX_STEP, OnlinePropagation
 from ugw_slam.evaluation.trajectory import max_corner_error
 from ugw_slam.physics.propagation import PropagationParams
 
@@ -73,6 +73,32 @@ def test_the_conservative_bound_takes_the_echoes_times_its_scale_but_the_start()
     # the start measurements are heard at the model's distances (the robot was set down
     # at least the safety margin from the edges)
     np.testing.assert_allclose(scaled[0], echoes[0] - tol, atol=0.01)
+
+
+def test_the_maps_heard_with_a_distance_scale_hear_every_distance_scaled():
+    """distance_scale κ: the mapper's radius grid and the bound take κ·d where they took d;
+    `received` keeps the records as the sensor gave them, and κ = 1 gives the maps back."""
+    cfg = Config().replace(**{**SMALL, "explorer.max_distance": 0.6})
+    run = build(cfg)
+    run.explorer.run()
+    maps = run.maps
+    at = np.array(maps.mapper.positions)
+    before = _maps_state(maps)
+    raw = list(maps.received)
+    assert maps.reheard(raw, distance_scale=0.9)
+    assert maps.distance_scale == 0.9 and maps.received == raw
+    echoes = np.array([o.first_echo for o in raw], dtype=float)
+    mapped = np.array([o.first_echo if o.first_echo is not None else np.nan
+                       for o in maps.gated], dtype=float)
+    kept = np.isfinite(mapped)
+    assert kept.sum() > 20
+    np.testing.assert_allclose(mapped[kept], 0.9 * echoes[kept], rtol=1e-12)
+    np.testing.assert_allclose(maps.gated[5].r_grid, 0.9 * raw[5].r_grid, rtol=1e-12)
+    # the bound's clearance at each measurement is at most its scaled disk
+    assert maps.clearance.clearance(at)[kept].max() <= 0.9 * echoes.max() + 1e-9
+    assert maps.reheard(raw, distance_scale=1.0)
+    for a, b in zip(before, _maps_state(maps), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_confidence_rules():
@@ -143,12 +169,45 @@ def test_exploring_a_mismatched_plate_learns_its_model():
     assert result.to_json()["propagation"]["online"]["records_mapped"] == result.steps
 
 
-def test_a_pose_backend_keeps_the_stated_model_and_says_why():
-    """Positions smoothed on the echoes cannot calibrate the echoes' scale: with the factor
-    graph the run keeps the stated model and result.json says so."""
-    cfg = Config().replace(**{**SMALL, "backend.kind": "factor-graph",
+def test_a_pose_backend_without_a_scale_variable_keeps_the_stated_model_and_says_why():
+    """Positions smoothed on the echoes cannot calibrate the echoes' scale: with the EKF the
+    run keeps the stated model and result.json says so."""
+    cfg = Config().replace(**{**SMALL, "backend.kind": "ekf",
                               "explorer.max_distance": 0.2, "propagation.online": True})
     run = build(cfg)
     assert run.propagation is None and run.maps.bound_scale == 1.0
     result = result_of(run, run.explorer.run())
     assert "needs a tracker" in result.to_json()["propagation"]["online"]["skipped_because"]
+
+
+def test_the_factor_graph_learns_the_distance_scale_through_the_sensor_offset():
+    """Factor graph, unicycle (sensor 32 cm ahead of the rotation centre), waves 8 % slower
+    on a 5.2 mm plate stated as 6 mm (c_g −10.1 %): κ̂ is the true c_g over the stated one,
+    the maps take the echoes times κ̂, and result.json reports c_g with its std. Seed 2 (the
+    small plate, 3 m): κ̂ 0.8719 ± 0.0201 for 0.8989 (c_g −3.0 %: the small plate allows
+    only short swings), ATE 0.54 cm, corners 1.48 cm, 16.8 cm from the edges at the
+    closest."""
+    cfg = Config().replace(**{**SMALL, **MISMATCH, "backend.kind": "factor-graph",
+                              "robot.kind": "unicycle", "explorer.max_distance": 3.0})
+    run = build(cfg)
+    result = result_of(run, run.explorer.run())
+    true_cg = a0_group_velocity(cfg, PropagationParams(0.92, 0.0052))
+    p = result.to_json()["propagation"]
+    kappa, sigma = run.session.echo_scale()
+    assert p["online"]["method"] == "factor-graph distance scale"
+    assert p["distance_scale"] == kappa and p["online"]["rescales"] >= 1
+    assert run.maps.distance_scale == pytest.approx(kappa, rel=0.003)
+    assert p["a0_group_velocity_sigma_m_s"] == pytest.approx(sigma * p[
+        "stated_a0_group_velocity_m_s"], rel=1e-9) and sigma < 0.025
+    assert p["a0_group_velocity_m_s"] == pytest.approx(
+        true_cg, abs=2 * p["a0_group_velocity_sigma_m_s"])
+    assert result.min_edge_distance_m >= 0.05
+    assert result.slam["ate_raw_m"] <= 0.02 and result.slam["corner_raw_m"] <= 0.02
+    # with no valid frontier the engine widens the bound by RELAX_STEP, up to 1
+    bound, rescales = run.maps.bound_scale, run.session.rescales
+    assert bound < 1.0 and run.session.widen_bound()
+    assert run.maps.bound_scale == pytest.approx(min(1.0, bound + RELAX_STEP))
+    assert run.session.rescales == rescales + 1 and run.maps.distance_scale == kappa
+    while run.maps.bound_scale < 1.0:
+        assert run.session.widen_bound()
+    assert not run.session.widen_bound()

@@ -163,10 +163,13 @@ class Explorer:
 
     def _relax(self) -> bool:
         """No valid frontier under the online estimate's conservative bound: the bound
-        widens (`OnlinePropagation.relax`) and the maps hear the records again under it;
-        True when it did (the planner tries again)."""
+        widens (`OnlinePropagation.relax`, or the SLAM session's with the factor graph's
+        distance scale) and the maps hear the records again under it; True when it did (the
+        planner tries again)."""
         online = self.propagation
-        if online is None or not online.relax(self.maps.mapper.positions):
+        if online is None:
+            return self.localizer.widen_bound()
+        if not online.relax(self.maps.mapper.positions):
             return False
         self.maps.reheard(self.maps.received, online.bound_scale)
         return True

@@ -71,6 +71,9 @@ class TrackerLocalizer:
     def finish(self) -> None:
         return None
 
+    def widen_bound(self) -> bool:
+        return False
+
 
 class SlamLocalizer:
     """Poses of a SLAM session fed by wheel odometry and the echoes (`further`: the second
@@ -110,3 +113,6 @@ class SlamLocalizer:
 
     def finish(self) -> None:
         self.session.finish()
+
+    def widen_bound(self) -> bool:
+        return self.session.widen_bound()

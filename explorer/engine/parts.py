@@ -76,6 +76,11 @@ class Localizer(Protocol):
         """End of the run: map at the final belief."""
         ...
 
+    def widen_bound(self) -> bool:
+        """No valid frontier: widen the clearance bound that the belief's own distance-scale
+        uncertainty narrowed, if any; True when it did (the maps were heard again)."""
+        ...
+
 
 class Mover(Protocol):
     """Drives the sensor; targets are in the believed (world) frame."""

@@ -122,6 +122,8 @@ def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
     result = exploration_result(world.config, log, run.maps, run.planner, world)
     if run.propagation is not None:
         result.propagation = run.propagation.report()
+    elif run.session is not None and run.session.echo_scale() is not None:
+        result.propagation = run.session.echo_scale_report()
     elif world.config.propagation.online:
         result.propagation = {"online": {"skipped_because": NEEDS_TRACKER}}
     if run.session is not None:

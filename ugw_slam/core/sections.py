@@ -110,10 +110,12 @@ class PropagationConfig(_Section):
                                        doc="amplitude loss along the path [dB/m]")
     calibrate: bool = True  # ugw process: estimate the keys above from the recording first
     online: bool = False  # ugw explore/live: re-estimate them as the records accumulate
+    # (tracker poses), or estimate the echoes' distance scale κ (--backend factor-graph)
     online_prior: float = _num(0.15, 0.0, 0.5, hi_open=True,
                                doc="until the estimate is confident the waves may be this "
                                    "share slower than the model: the clearance bound takes "
-                                   "echo distances times 1 − online_prior")
+                                   "echo distances times 1 − online_prior; the factor "
+                                   "graph's prior std of κ")
     online_first: int = _num(32, 8, 100_000,
                              doc="mapped records at the first online estimate (then at "
                                  "twice as many)")

@@ -13,9 +13,9 @@ first confident estimate the clearance bound takes echo distances times 1 − on
 the prior; should that leave no valid frontier, `relax` widens it step by step up to the
 stated model's); a confident estimate sets it to 1 and, if the model moved, the records are
 sensed again with it (`revise`). After propagation.online_last records the model is kept and
-the records are released. The positions must carry the true length scale: a tracker's, or
-a pose backend's whose odometry scale is known to better than online_confidence
-(explorer.sim.run.online_propagation).
+the records are released. The positions must carry the true length scale, so this needs a
+tracker; with the factor graph the graph estimates the echoes' distance scale instead
+(`FactorGraphBackend.echo_scale`, reported by `SlamSession.echo_scale_report`).
 """
 
 from __future__ import annotations
@@ -76,11 +76,13 @@ class Checkpoint:
     wall_time_s: float
 
 
-#: why a run with a pose backend keeps the stated model: the echoes' length scale is what the
-#: estimate looks for, so positions smoothed on them cannot give it, and the wheel odometry
-#: knows it only to its scale bias (5 % by default; docs/results/propagation.md, "online")
-NEEDS_TRACKER = ("poses from a pose backend: positions smoothed on the echoes cannot "
-                 "calibrate the echoes' scale (needs a tracker)")
+#: why a run with the EKF or dead reckoning keeps the stated model: the echoes' length scale
+#: is what the estimate looks for, so positions smoothed on them cannot give it; the factor
+#: graph estimates it as a variable instead (`SlamSession.echo_scale_report`)
+NEEDS_TRACKER = ("poses from a pose backend without a distance-scale variable: positions "
+                 "smoothed on the echoes cannot calibrate the echoes' scale (needs a tracker "
+                 "or the factor graph)")
+
 
 
 def online_pipeline(config: Config, tracked: bool = True

@@ -9,6 +9,13 @@ odometry increment and echoes (and a tracker pose where there is one); the maps
 - re-seeds it when the rectangle, built at the backend's own poses, has moved away from the
   landmark by more than backend.echo_gate and is stable there (a landmark seeded from a
   ghost edge): a fresh backend is fed the same measurements, seeded where the first was;
+- with a backend that estimates the echoes' distance scale κ (the factor graph with
+  propagation.online), hears the maps again at its sensor positions with the echoes times κ̂
+  whenever κ̂ has moved by more than SCALE_TOLERANCE and half its std, the clearance bound
+  taking them times 1 − BOUND_SIGMAS·σ_κ/κ̂ (at least 1 − propagation.online_prior;
+  `widen_bound` adds RELAX_STEP to it while it leaves no valid frontier): the waves may
+  still be slower than κ̂ says. A κ̂ beyond ±propagation.online_prior of 1 is not
+  plausible: the maps keep their scale and the bound its floor;
 - rebuilds the maps at the backend's sensor positions, replaying the gate's decisions, when
   the smoothed trajectory has moved by more than backend.rebuild_tolerance or the gate took
   an echo back (`trajectory_moved`).
@@ -17,17 +24,30 @@ odometry increment and echoes (and a tracker pose where there is one); the maps
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ugw_slam.core.config import Config
 from ugw_slam.core.geometry import Plate, sensor_position
 from ugw_slam.estimation import make_backend
-from ugw_slam.estimation.base import PlateStability, PoseBackend
+from ugw_slam.estimation.base import EchoScaleBackend, PlateStability, PoseBackend
+from ugw_slam.estimation.calibration import propagation_json
+from ugw_slam.estimation.online import RELAX_STEP
 from ugw_slam.evaluation.trajectory import max_corner_error, trajectory_moved
 from ugw_slam.mapping.gated import GatedMaps
 
 FloatArray = NDArray[np.float64]
+
+#: the maps are heard again when κ̂ has moved by more than this share since they last were
+#: (2 mm at 1 m, below the echo's 3 mm std) and by more than SCALE_SIGMAS·σ_κ (the bound
+#: holds across BOUND_SIGMAS·σ_κ), or the bound's scale by more than BOUND_TOLERANCE
+SCALE_TOLERANCE = 0.002
+SCALE_SIGMAS = 0.5
+BOUND_TOLERANCE = 0.01
+#: the clearance bound holds for waves this many standard deviations of κ slower than κ̂
+BOUND_SIGMAS = 2.0
 
 
 class SlamSession:
@@ -50,6 +70,8 @@ class SlamSession:
         self.map_poses: list[FloatArray] = []    # pose each measurement was mapped at
         self.rebuilds = 0
         self.reseeds = 0
+        self.rescales = 0
+        self.bound_widening = 0.0                # added to the bound's scale by widen_bound
 
     # -- feeding ------------------------------------------------------------------------
     def add(self, increment: ArrayLike, echoes: list[float] | None,
@@ -82,11 +104,13 @@ class SlamSession:
             plate = None if est is None else est.plate
             if self.backend.plate() is None:
                 if self.stability.update(plate) and plate is not None:
-                    self.backend.initialize_plate(plate)
+                    self._seed(self.backend, plate)
                     self.seeded_at = self.index
             elif self._needs_reseed(plate):
                 self._reseed(plate)
         poses = self.backend.poses()
+        if self._rescale(poses):
+            return True
         mapped = sensor_position(np.array(self.map_poses), self.offset)
         current = sensor_position(poses, self.offset)
         zeros = np.zeros((len(poses), 1))
@@ -110,6 +134,62 @@ class SlamSession:
             return False
         self.map_poses = list(poses)
         return True
+
+    def _rescale(self, poses: FloatArray) -> bool:
+        """The maps heard again with the backend's κ̂ at `poses` (module docstring); True when
+        they were."""
+        estimate = self.echo_scale()
+        if estimate is None or not self.maps.pose_index:
+            return False
+        kappa, sigma = estimate
+        prior = self.config.propagation.online_prior
+        floor = 1.0 - prior
+        bound = min(1.0, max(floor, 1.0 - BOUND_SIGMAS * sigma / kappa) + self.bound_widening)
+        if abs(kappa - 1.0) > prior:   # implausible (a landmark on wrong echoes): the maps
+            kappa, bound = self.maps.distance_scale, min(1.0, floor + self.bound_widening)
+        moved = abs(kappa / self.maps.distance_scale - 1.0)
+        if (moved <= max(SCALE_TOLERANCE, SCALE_SIGMAS * sigma / kappa)
+                and abs(bound - self.maps.bound_scale) <= BOUND_TOLERANCE):
+            return False
+        at = sensor_position(poses[np.array(self.maps.pose_index)], self.offset)
+        if not self.maps.reheard(self.maps.received, bound, kappa, at):
+            return False
+        self.map_poses = list(poses)
+        self.rescales += 1
+        return True
+
+    def widen_bound(self) -> bool:
+        """The clearance bound's scale RELAX_STEP wider, the maps heard again under it; False
+        when the bound is not narrowed (no κ, or at 1 already)."""
+        if self.echo_scale() is None or self.maps.bound_scale >= 1.0:
+            return False
+        self.bound_widening += RELAX_STEP
+        return self._rescale(self.backend.poses())
+
+    def echo_scale(self) -> tuple[float, float] | None:
+        """The backend's (κ̂, σ_κ), None when it does not estimate κ."""
+        if isinstance(self.backend, EchoScaleBackend):
+            return self.backend.echo_scale()
+        return None
+
+    def echo_scale_report(self) -> dict[str, Any]:
+        """result.json's `propagation` of a run whose backend estimated κ: the model the
+        records were sensed with, its distance scale κ̂ ± σ_κ (`distance_scale`) and the A0
+        group velocity it implies, c_g = κ̂ · c_g(model) ± σ_κ · c_g(model) (a velocity error
+        scales every distance alike); `online` says how often the maps were heard again."""
+        estimate = self.echo_scale()
+        if estimate is None:
+            raise ValueError("echo_scale_report: the session's backend does not estimate κ")
+        kappa, sigma = estimate
+        out = propagation_json(self.config, None)
+        cg = out["a0_group_velocity_m_s"]
+        out.update({"a0_group_velocity_m_s": kappa * cg,
+                    "a0_group_velocity_sigma_m_s": sigma * cg,
+                    "distance_scale": kappa, "distance_scale_sigma": sigma})
+        out["online"] = {"skipped_because": None, "method": "factor-graph distance scale",
+                         "bound_scale": self.maps.bound_scale, "rescales": self.rescales,
+                         "maps_distance_scale": self.maps.distance_scale}
+        return out
 
     def finish(self) -> None:
         """Map at the final smoothed poses (during the run the maps follow the trajectory
@@ -136,10 +216,18 @@ class SlamSession:
         for k, (u, echoes, ext) in enumerate(self.fed):
             backend.add(u, echoes, ext)
             if k == self.seeded_at:
-                backend.initialize_plate(plate)
+                self._seed(backend, plate)
         self.backend = backend
         self.reseed_stability.update(None)
         self.reseeds += 1
+
+    def _seed(self, backend: PoseBackend, plate: Plate) -> None:
+        """The landmark from the maps' rectangle, which took the echoes times the maps'
+        distance scale: a backend that estimates κ associates the stored echoes at it."""
+        if isinstance(backend, EchoScaleBackend):
+            backend.initialize_plate(plate, self.maps.distance_scale)
+        else:
+            backend.initialize_plate(plate)
 
     # -- reading ------------------------------------------------------------------------
     def poses(self) -> FloatArray:

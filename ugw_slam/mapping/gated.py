@@ -12,7 +12,9 @@ the bound's disks take each echo times `bound_scale` < 1 (the waves may be slowe
 model; the gate judges the echoes as heard), except the start measurements: the robot is set
 down at least the safety margin from the edges, and they only have to let it move
 (docs/decisions.md, "online propagation"); `reheard` redoes both maps, gate included, from
-the records sensed with a new model.
+the records sensed with a new model. With a pose backend that estimates the echoes' distance
+scale κ, both maps take every echo distance (and the record's range grid) times
+`distance_scale` = κ̂; `received` keeps them as the sensor gave them.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ class GatedMaps:
         self.stale = False                       # the gate took back an echo the maps hold
         self.version = 0                         # counts changes of the maps
         self.bound_scale = 1.0                   # echo distance factor of the clearance bound
+        self.distance_scale = 1.0                # echo distance factor of both maps (κ̂)
         self.start_count = 0                     # measurements of the first hold
         self._held: list[tuple[FloatArray, EchoObservation, int]] | None = None
 
@@ -85,8 +88,9 @@ class GatedMaps:
         if self._held is not None:
             self._held.append((xy.copy(), obs, pose_index))
             return None
-        verdict = self._offer(xy, obs, self.mapper.count, self.bound_scale)
-        self._map(xy, obs, verdict, pose_index)
+        scaled = scaled_observation(obs, self.distance_scale)
+        verdict = self._offer(xy, scaled, self.mapper.count, self.bound_scale)
+        self._map(xy, obs, scaled, verdict, pose_index)
         return verdict
 
     def release(self) -> list[Verdict]:
@@ -96,12 +100,13 @@ class GatedMaps:
         held, self._held = self._held or [], None
         if self.mapper.count == 0:
             self.start_count = len(held)
-        order = start_order([obs.first_echo for _, obs, _ in held])
+        scaled = [scaled_observation(obs, self.distance_scale) for _, obs, _ in held]
+        order = start_order([obs.first_echo for obs in scaled])
         first = self.mapper.count
         scale = 1.0 if first == 0 else self.bound_scale
-        verdicts = {k: self._offer(held[k][0], held[k][1], first + k, scale) for k in order}
+        verdicts = {k: self._offer(held[k][0], scaled[k], first + k, scale) for k in order}
         for k, (xy, obs, pose_k) in enumerate(held):
-            self._map(xy, obs, verdicts[k], pose_k)
+            self._map(xy, obs, scaled[k], verdicts[k], pose_k)
         return [verdicts[k] for k in range(len(held))]
 
     def _offer(self, xy: FloatArray, obs: EchoObservation, index: int,
@@ -119,10 +124,11 @@ class GatedMaps:
             self.stale = True
         return verdict
 
-    def _map(self, xy: FloatArray, obs: EchoObservation, verdict: Verdict,
-             pose_index: int) -> None:
-        """The mapper sees "no echo" for a first echo dropped or disputed."""
-        self.received.append(obs)
+    def _map(self, xy: FloatArray, received: EchoObservation, obs: EchoObservation,
+             verdict: Verdict, pose_index: int) -> None:
+        """The mapper sees `obs` (`received` times the distance scale), with "no echo" for a
+        first echo dropped or disputed."""
+        self.received.append(received)
         obs = _as_gated(obs, verdict)
         self.mapper.update(xy, obs)
         self.clearance.spec = self.mapper.spec   # the layout its mask fills, maybe grown
@@ -167,16 +173,26 @@ class GatedMaps:
                 if k in out and obs.first_echo is not None else obs
                 for k, obs in enumerate(self.gated)]
 
-    def reheard(self, observations: list[EchoObservation], bound_scale: float = 1.0) -> None:
-        """Both maps anew from `observations` (the mapped records sensed again, mapper order)
-        at the mapper's positions, through the gate with the bound taking echoes times
-        `bound_scale`: the start measurements in `start_order`, then the rest as taken."""
-        at = np.array(self.mapper.positions, dtype=float).reshape(-1, 2)
-        if len(observations) != len(at):
-            raise ValueError(f"reheard: {len(observations)} observations for {len(at)} "
-                             "mapped measurements")
+    def reheard(self, observations: list[EchoObservation], bound_scale: float = 1.0,
+                distance_scale: float | None = None, positions: ArrayLike | None = None
+                ) -> bool:
+        """Both maps anew from `observations` (the mapped records, sensed again or as
+        received, mapper order) times `distance_scale` (default: kept) at `positions`
+        (default: the mapper's), through the gate with the bound taking echoes times
+        `bound_scale`: the start measurements in `start_order`, then the rest as taken. False
+        (maps kept) when the grids could not grow to hold a position."""
+        at = np.array(self.mapper.positions if positions is None else positions,
+                      dtype=float).reshape(-1, 2)
+        if len(observations) != len(at) or len(at) != len(self.mapper.positions):
+            raise ValueError(f"reheard: {len(observations)} observations and {len(at)} "
+                             f"positions for {len(self.mapper.positions)} mapped measurements")
+        if not self.mapper.within_reach(at):
+            return False
         self.bound_scale = float(bound_scale)
+        if distance_scale is not None:
+            self.distance_scale = float(distance_scale)
         self.received = list(observations)
+        observations = [scaled_observation(o, self.distance_scale) for o in observations]
         self.clearance = ClearanceGrid(self.spec, tolerance=self.config.explorer.echo_tolerance)
         self.log, self.rejected = [], 0
         n0 = min(self.start_count, len(at))
@@ -188,6 +204,7 @@ class GatedMaps:
             self.rejected += verdicts[k].dropped + verdicts[k].retracted
         self.gated = [_as_gated(obs, verdicts[k]) for k, obs in enumerate(observations)]
         self._rebuild_mapper(at)
+        return True
 
     def bound_scale_at(self, point: ArrayLike) -> float:
         """The bound's echo scale that holds at `point`: 1 within the start measurements'
@@ -195,13 +212,24 @@ class GatedMaps:
         p = np.asarray(point, dtype=float).reshape(2)
         for k in range(min(self.start_count, len(self.received))):
             echo = self.received[k].first_echo
-            if echo is not None and np.hypot(*(p - self.mapper.positions[k])) <= echo:
+            if echo is not None and (np.hypot(*(p - self.mapper.positions[k]))
+                                     <= echo * self.distance_scale):
                 return 1.0
         return self.bound_scale
 
     def unknown(self, threshold: float) -> NDArray[np.bool_]:
         """Cells neither labelled in-plate nor known to be outside."""
         return ~self.mapper.in_plate & (self.mapper.probability <= threshold)
+
+
+def scaled_observation(obs: EchoObservation, scale: float) -> EchoObservation:
+    """`obs` with its echo distances and range grid times `scale` (the same record heard
+    with waves `scale` times faster than the model)."""
+    if scale == 1.0:
+        return obs
+    first = None if obs.first_echo is None else obs.first_echo * scale
+    return dataclasses.replace(obs, r_grid=obs.r_grid * scale, first_echo=first,
+                               further_echoes=tuple(d * scale for d in obs.further_echoes))
 
 
 def _as_gated(obs: EchoObservation, verdict: Verdict) -> EchoObservation:
