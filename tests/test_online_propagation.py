@@ -14,6 +14,7 @@ from explorer.sim.run import build, result_of, run_exploration
 from ugw_slam.core.config import Config
 from ugw_slam.estimation.calibration import a0_group_velocity
 from ugw_slam.estimation.online import AGREEMENT, MIN_PATH, RELAX_STEP, OnlinePropagation
+from ugw_slam.estimation.session import SCALE_SIGMAS, SCALE_TOLERANCE
 from ugw_slam.evaluation.trajectory import max_corner_error
 from ugw_slam.physics.propagation import PropagationParams
 
@@ -184,9 +185,9 @@ def test_the_factor_graph_learns_the_distance_scale_through_the_sensor_offset():
     """Factor graph, unicycle (sensor 32 cm ahead of the rotation centre), waves 8 % slower
     on a 5.2 mm plate stated as 6 mm (c_g −10.1 %): κ̂ is the true c_g over the stated one,
     the maps take the echoes times κ̂, and result.json reports c_g with its std. Seed 2 (the
-    small plate, 3 m): κ̂ 0.8719 ± 0.0201 for 0.8989 (c_g −3.0 %: the small plate allows
-    only short swings), ATE 0.54 cm, corners 1.48 cm, 16.8 cm from the edges at the
-    closest."""
+    small plate, 3 m): κ̂ 0.8966 ± 0.0152 for 0.8989 (c_g −0.25 %; the small plate allows
+    only short swings), the maps at 0.8935, ATE 0.44 cm, corners 0.73 cm, 14.8 cm from the
+    edges at the closest."""
     cfg = Config().replace(**{**SMALL, **MISMATCH, "backend.kind": "factor-graph",
                               "robot.kind": "unicycle", "explorer.max_distance": 3.0})
     run = build(cfg)
@@ -196,7 +197,10 @@ def test_the_factor_graph_learns_the_distance_scale_through_the_sensor_offset():
     kappa, sigma = run.session.echo_scale()
     assert p["online"]["method"] == "factor-graph distance scale"
     assert p["distance_scale"] == kappa and p["online"]["rescales"] >= 1
-    assert run.maps.distance_scale == pytest.approx(kappa, rel=0.003)
+    # the maps follow κ̂ to within max(SCALE_TOLERANCE, SCALE_SIGMAS·σ_κ)
+    assert abs(run.maps.distance_scale / kappa - 1.0) <= max(
+        SCALE_TOLERANCE, SCALE_SIGMAS * sigma / kappa) + 1e-12
+    assert p["online"]["maps_distance_scale"] == run.maps.distance_scale
     assert p["a0_group_velocity_sigma_m_s"] == pytest.approx(sigma * p[
         "stated_a0_group_velocity_m_s"], rel=1e-9) and sigma < 0.025
     assert p["a0_group_velocity_m_s"] == pytest.approx(
@@ -207,7 +211,7 @@ def test_the_factor_graph_learns_the_distance_scale_through_the_sensor_offset():
     bound, rescales = run.maps.bound_scale, run.session.rescales
     assert bound < 1.0 and run.session.widen_bound()
     assert run.maps.bound_scale == pytest.approx(min(1.0, bound + RELAX_STEP))
-    assert run.session.rescales == rescales + 1 and run.maps.distance_scale == kappa
+    assert run.session.rescales == rescales + 1
     while run.maps.bound_scale < 1.0:
         assert run.session.widen_bound()
     assert not run.session.widen_bound()
