@@ -162,3 +162,14 @@ def test_explore_path_from_result_json(tmp_path: Path) -> None:
     assert np.all(np.abs(ds.pose[:, :2] - xy) < 5 * cfg.simulation.tracker_position_noise)
     with pytest.raises(UgwError, match="explore-result"):
         simulate_dataset(cfg, tmp_path / "no.h5", path="explore")
+
+
+def test_process_does_not_estimate_the_distance_scale_again() -> None:
+    """[propagation] online is for explore/live: `ugw process` estimated the model from the
+    whole recording first, so a config with online = true processes the sample exactly as
+    one without (before this the factor graph took κ as well: corners 0.70 against 0.13 cm)."""
+    on = process_dataset(SAMPLE, Config().replace(**{"propagation.online": True}),
+                         backend="factor-graph")
+    off = process_dataset(SAMPLE, Config(), backend="factor-graph")
+    np.testing.assert_array_equal(on.trajectory, off.trajectory)
+    np.testing.assert_array_equal(on.estimate.plate.corners, off.estimate.plate.corners)

@@ -325,7 +325,10 @@ def _run_backend(ds: Dataset, cfg: Config, kind: str, grid: str, pipeline: Sensi
     spec = grid_for_path(sensor_position(dead, offset), [o.first_echo for o in detected], cfg,
                          slack=0.2 * path_length + 0.1)
     maps = GatedMaps(cfg, spec, grid)
-    session = SlamSession(cfg.replace(**{"backend.kind": kind}), start, maps)
+    # propagation.online is for explore/live: here the model was estimated from the whole
+    # recording first (or stated), so the graph does not estimate a distance scale again
+    session = SlamSession(cfg.replace(**{"backend.kind": kind, "propagation.online": False}),
+                          start, maps)
     mapped: list[int] = []
     held = cfg.explorer.bootstrap_measurements
     maps.hold()
