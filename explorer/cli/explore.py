@@ -116,10 +116,10 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
               + " cm, " + ("n/a" if aligned is None else f"{aligned * 100:.1f} cm")
               + f"; {result.rebuilds} map rebuilds; wrote trajectory.tum, trajectory_true.tum")
     prop = data.get("propagation") or {}
-    if prop.get("a0_group_velocity_m_s") is not None and prop.get("online", {}).get(
-            "skipped_because") is None:
+    online = prop.get("online", {})
+    if prop.get("a0_group_velocity_m_s") is not None and online.get("skipped_because") is None:
         sigma = prop.get("a0_group_velocity_sigma_m_s")
-        print(f"  propagation ({prop['online'].get('method', 'online estimate')}): A0 group "
+        print(f"  propagation ({online.get('method', 'online estimate')}): A0 group "
               f"velocity {prop['a0_group_velocity_m_s']:.0f}"
               + ("" if sigma is None else f" ± {sigma:.0f}")
               + f" m/s (stated {prop['stated_a0_group_velocity_m_s']:.0f})")

@@ -254,15 +254,8 @@ class FactorGraphBackend:
         modelled or before the first measurement."""
         if self.echo_scale_sigma is None or not self._n:
             return None
-        return self._scale(), self._scale_sigma()
-
-    def _scale_sigma(self) -> float:
-        """Marginal std of κ (its prior's before the first measurement)."""
-        if self.echo_scale_sigma is None:
-            return 0.0
-        if not self._n:
-            return self.echo_scale_sigma
-        return math.sqrt(max(float(self._isam.marginalCovariance(SCALE_KEY)[0, 0]), 0.0))
+        var = float(self._isam.marginalCovariance(SCALE_KEY)[0, 0])
+        return self._scale(), math.sqrt(max(var, 0.0))
 
     def _scale(self) -> float:
         if self.echo_scale_sigma is None or not self._n:

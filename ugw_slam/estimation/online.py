@@ -84,7 +84,6 @@ NEEDS_TRACKER = ("poses from a pose backend without a distance-scale variable: p
                  "or the factor graph)")
 
 
-
 def online_pipeline(config: Config, tracked: bool = True
                     ) -> tuple[SensingPipeline | OnlinePropagation, OnlinePropagation | None]:
     """A run's sensing pipeline and its online estimate: an `OnlinePropagation` with

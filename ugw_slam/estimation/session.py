@@ -143,10 +143,11 @@ class SlamSession:
             return False
         kappa, sigma = estimate
         prior = self.config.propagation.online_prior
-        floor = 1.0 - prior
-        bound = min(1.0, max(floor, 1.0 - BOUND_SIGMAS * sigma / kappa) + self.bound_widening)
         if abs(kappa - 1.0) > prior:   # implausible (a landmark on wrong echoes): the maps
-            kappa, bound = self.maps.distance_scale, min(1.0, floor + self.bound_widening)
+            kappa, narrowed = self.maps.distance_scale, 1.0 - prior   # keep their scale
+        else:
+            narrowed = max(1.0 - prior, 1.0 - BOUND_SIGMAS * sigma / kappa)
+        bound = min(1.0, narrowed + self.bound_widening)
         moved = abs(kappa / self.maps.distance_scale - 1.0)
         if (moved <= max(SCALE_TOLERANCE, SCALE_SIGMAS * sigma / kappa)
                 and abs(bound - self.maps.bound_scale) <= BOUND_TOLERANCE):
