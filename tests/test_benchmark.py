@@ -161,9 +161,12 @@ def test_cli_writes_the_table_with_the_oracle_row(tmp_path, monkeypatch, capsys)
                  "1", "--no-progress", "--out", str(tmp_path)])
     assert code == 0
     rows = {r["method"]: r for r in csv.DictReader((tmp_path / "table.csv").open())}
-    assert set(rows) == {"proposed", "prior", "oracle"}
+    assert set(rows) == {"proposed", "prior", "oracle", "oracle on the grid"}
     # the bound is below every strategy's c70 and is the default-plate value (test_oracle)
     assert float(rows["oracle"]["c70_mean_m"]) == pytest.approx(0.80, abs=0.04)
+    # the grid labels its disks a few measurements late along the same paths
+    lag = float(rows["oracle on the grid"]["c70_mean_m"]) - float(rows["oracle"]["c70_mean_m"])
+    assert 0.02 <= lag <= 0.2
     assert (tmp_path / "config.toml").exists()
     assert "oracle" in capsys.readouterr().out
     assert main(["benchmark", "--strategies", "nope", "--out", str(tmp_path)]) == 1

@@ -5,6 +5,8 @@ import pytest
 
 from explorer.experiments.oracle import (
     DiskCoverageRaster,
+    grid_bounds,
+    grid_trace,
     oracle_distance,
     oracle_from_config,
     sample_polyline,
@@ -68,6 +70,39 @@ def test_default_plate_bound(bound):
     # monotone in the target
     d = [bound[t].distance_m for t in (0.7, 0.8, 0.83, 0.9)]
     assert d[0] < d[1] <= d[2] < d[3]
+
+
+def test_grid_trace_of_one_point_closed_form():
+    # n updates label a cell at u = d* − |c − p| when n·logit(p(u)) < logit(δ), with
+    # p(u) = β + (0.5 − β)·exp(−u²/2σ²) (eq. 3.7): the disk of radius d* − u*,
+    # u* = σ·√(2 ln((0.5 − β)/(q − β))), q = sigmoid(logit(δ)/n)
+    config = Config()
+    m, n = config.mapping, config.explorer.bootstrap_measurements
+    q = 1.0 / (1.0 + np.exp(-np.log(m.delta / (1.0 - m.delta)) / n))
+    u = m.sigma * np.sqrt(2.0 * np.log((0.5 - m.beta) / (q - m.beta)))
+    square = Plate.rectangle(3.0, 3.0)
+    tr = grid_trace(square, [[1.5, 1.5]], config)
+    assert tr[0] == pytest.approx(np.pi * (1.5 - u) ** 2 / 9.0, rel=0.01)
+    assert 0.01 < u < 0.05
+
+
+def test_grid_trace_lags_the_disk_union_of_the_same_path():
+    s, pts = sample_polyline([[0.2, 0.2], [0.5, 0.5], [1.5, 0.5]], 0.02)
+    grid = grid_trace(PLATE, pts, Config())
+    disks = DiskCoverageRaster(PLATE, 0.01).trace(pts)
+    assert np.all(grid <= disks + 1e-9)
+    assert np.all(np.diff(grid) >= -1e-12)        # the ISM only lowers occupancy
+    # the grid reaches 70 % a few measurements after the disks do
+    lag = s[np.argmax(grid >= 0.7)] - s[np.argmax(disks >= 0.7)]
+    assert 0.02 <= lag <= 0.2
+
+
+def test_grid_bounds_follow_the_bound(bound):
+    on_grid = grid_bounds(Config(), bound)
+    for t in (0.7, 0.8, 0.83):
+        assert bound[t].distance_m < on_grid[t] <= bound[t].distance_m + 0.2, t
+    assert on_grid[0.7] < on_grid[0.8]
+    assert grid_bounds(Config(), {}) == {}
 
 
 def test_bound_path_reaches_its_target_and_beats_a_hand_path(bound):

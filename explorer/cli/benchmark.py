@@ -126,6 +126,10 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
                       + ("n/a" if o.distance_m is None else f"{o.distance_m:.2f} m")
                       for t, o in result.oracle.items())
     print(f"     oracle: {bound}")
+    if result.oracle_grid:
+        on_grid = ", ".join(f"c{round(t * 100)} " + ("n/a" if c is None else f"{c:.2f} m")
+                            for t, c in result.oracle_grid.items())
+        print(f"    on grid: {on_grid} (the oracle's paths on the occupancy grid)")
     print(f"  wrote {out / 'table.md'}, table.csv, result.json, runs.jsonl, coverage.png")
     if result.unsafe_runs:
         print(f"ugw benchmark: {len(result.unsafe_runs)} run(s) came closer than "

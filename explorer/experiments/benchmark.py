@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,7 +26,12 @@ from explorer.experiments.metrics import (
     coverage_bands,
     coverage_statistics,
 )
-from explorer.experiments.oracle import ORACLE_TARGETS, OracleResult, oracle_from_config
+from explorer.experiments.oracle import (
+    ORACLE_TARGETS,
+    OracleResult,
+    grid_bounds,
+    oracle_from_config,
+)
 from explorer.experiments.runs import (
     Job,
     RunFn,
@@ -176,6 +181,8 @@ class BenchmarkResult:
     wall_time_s: float
     #: runs loaded from runs.jsonl by --resume (not run again in this session)
     resumed: int = 0
+    #: c_X of the bound's paths on the occupancy grid (`grid_bounds`; {} on the ch. 4 grid)
+    oracle_grid: dict[float, float | None] = field(default_factory=dict)
 
     @property
     def thesis(self) -> tuple[str, dict[str, dict[float, tuple[float, float]]]]:
@@ -213,6 +220,7 @@ def run_benchmark(config: Config, strategies: Sequence[str] = DEFAULT_STRATEGIES
     # the bound first: a start it rejects fails before any run is spent
     levels = tuple(sorted(set(ORACLE_TARGETS) | set(targets)))
     bound = oracle_from_config(config, levels) if oracle else {}
+    on_grid = grid_bounds(config, bound) if config.explorer.grid == "occupancy" else {}
     jobs = benchmark_jobs(strategies, runs, config.seed, run_fn)
     resumed = 0 if log is None else sum(job.key in log.done for job in jobs)
     records = _run_logged(config, jobs, log, workers=workers, scheduler=scheduler,
@@ -225,4 +233,5 @@ def run_benchmark(config: Config, strategies: Sequence[str] = DEFAULT_STRATEGIES
                            summaries=summaries, bands=bands, oracle=bound,
                            targets=tuple(targets),
                            executor=executor_name(workers, scheduler, len(jobs) - resumed),
-                           wall_time_s=time.perf_counter() - t0, resumed=resumed)
+                           wall_time_s=time.perf_counter() - t0, resumed=resumed,
+                           oracle_grid=on_grid)

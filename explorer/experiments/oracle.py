@@ -9,6 +9,11 @@ measurement at which it reaches X (first sample, as
 `explorer.experiments.metrics.distance_to_coverage`). `oracle_bounds` searches polylines from
 the start for the shortest c_X; no strategy that measures every Δ can do better on the same
 plate, up to the search being a heuristic one (an upper estimate; see docs/decisions.md).
+
+The runs are scored on the occupancy grid, whose ISM (eq. 3.7) leaves a cell near d* close
+to 0.5, so one disk is labelled in-plate only where several measurements overlap.
+`grid_bounds` gives c_X of the bound's paths on that grid with true distances: what those
+paths give on the grid the runs are scored on.
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ from scipy.stats import qmc
 from ugw_slam.core.config import Config
 from ugw_slam.core.errors import GeometryError
 from ugw_slam.core.geometry import Plate, as_points, plate_to_world
+from ugw_slam.evaluation.coverage import coverage
+from ugw_slam.mapping.grid import GridSpec
+from ugw_slam.mapping.mapper import occupancy_grid
 
 FloatArray = NDArray[np.float64]
 
@@ -308,6 +316,57 @@ def oracle_distance(plate: Plate, start: ArrayLike, target: float,
     return oracle_bounds(plate, start, (target,), **kwargs)[float(target)]
 
 
+def grid_trace(plate: Plate, points: ArrayLike, config: Config) -> FloatArray:
+    """Coverage after each measurement at `points` (world frame) on the occupancy grid of
+    ch. 3 (the grid the runs are scored on, `config.mapping`) fed the true nearest-edge
+    distance: the first point is measured `explorer.bootstrap_measurements` times, as the
+    loop's start. The ISM leaves a cell near d* close to 0.5 (eq. 3.7), so a disk is
+    labelled in-plate only where a few measurements overlap, and the trace lags the disk
+    union (`DiskCoverageRaster.trace`) of the same points."""
+    p = as_points(points, "measurement points")
+    x0, y0, x1, y1 = plate.bounds
+    cell = config.mapping.cell_size
+    spec = GridSpec((x0, y0), cell, (int(np.ceil((y1 - y0) / cell)),
+                                     int(np.ceil((x1 - x0) / cell))))
+    grid = occupancy_grid(spec, config.mapping)
+    edges = DiskCoverageRaster(plate, cell)
+    d = np.maximum(edges.edge_distance(p), 0.0)
+    repeats = np.ones(len(p), dtype=int)
+    repeats[0] = config.explorer.bootstrap_measurements
+    out = np.zeros(len(p))
+    for k in range(len(p)):
+        for _ in range(repeats[k]):
+            grid.update(p[k], float(d[k]))
+        out[k] = coverage(grid.in_plate, spec, plate)[0]
+    return out
+
+
+def grid_bounds(config: Config, bound: dict[float, OracleResult]) -> dict[float, float | None]:
+    """c_X on the occupancy grid (`grid_trace`) along the bound's paths: for each target,
+    the first measurement at which the grid reaches it along any of the paths found for
+    the targets (each sampled every explorer.measure_step from the start); None when none
+    does. An upper estimate of the grid's own bound: a path searched for the grid might do
+    better, but the disk bound's paths already follow the plate's medial axis."""
+    if not bound:
+        return {}
+    plate = _plate(config)
+    step = config.explorer.measure_step
+    traces = []
+    for res in bound.values():
+        s, pts = sample_polyline(np.vstack([res.start, res.waypoints]), step)
+        traces.append((s, grid_trace(plate, pts, config)))
+    out: dict[float, float | None] = {}
+    for t in bound:
+        hits = [float(s[k]) for s, tr in traces if (k := first_crossing(tr, t)) is not None]
+        out[t] = min(hits) if hits else None
+    return out
+
+
+def _plate(config: Config) -> Plate:
+    pc = config.plate
+    return Plate.rectangle(pc.width, pc.height, np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))
+
+
 def oracle_from_config(config: Config, targets: tuple[float, ...] = ORACLE_TARGETS, *,
                        margin: float | None = None) -> dict[float, OracleResult]:
     """The bound on the configured plate and start, for each target.
@@ -316,7 +375,7 @@ def oracle_from_config(config: Config, targets: tuple[float, ...] = ORACLE_TARGE
     sensor cannot be required to keep more than it starts with).
     """
     pc = config.plate
-    plate = Plate.rectangle(pc.width, pc.height, np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))
+    plate = _plate(config)
     start = plate_to_world([[config.explorer.start_x, config.explorer.start_y]],
                            np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))[0]
     if margin is None:

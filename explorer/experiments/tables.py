@@ -60,6 +60,13 @@ def table_rows(result: BenchmarkResult) -> list[dict[str, str]]:
         row["min edge distance [cm]"] = f"≥ {100 * margin:.1f}"
         row["source"] = "physical bound (explorer.experiments.oracle)"
         rows.append(row)
+        if result.oracle_grid:
+            grid = dict(row, method="oracle on the grid",
+                        source="the bound's paths on the occupancy grid (grid_bounds)")
+            for t in result.targets:
+                c = result.oracle_grid.get(t)
+                grid[f"{_key(t)} [m]"] = "not reached" if c is None else f"{c:.2f}"
+            rows.append(grid)
     return rows
 
 
@@ -102,6 +109,12 @@ def csv_rows(result: BenchmarkResult) -> list[dict[str, Any]]:
         row["min_edge_distance_m"] = next(iter(result.oracle.values())).margin
         row["source"] = "physical bound (explorer.experiments.oracle)"
         rows.append(row)
+        if result.oracle_grid:
+            grid = dict(row, method="oracle on the grid",
+                        source="the bound's paths on the occupancy grid (grid_bounds)")
+            for t in result.targets:
+                grid[f"{_key(t)}_mean_m"] = _number(result.oracle_grid.get(t))
+            rows.append(grid)
     return rows
 
 
@@ -128,6 +141,11 @@ def table_markdown(result: BenchmarkResult) -> str:
         "oracle: shortest path from the start whose union of true nearest-edge disks "
         "(measurements every Δ, perfect echoes) reaches X.",
     ]
+    if result.oracle_grid:
+        notes.append("oracle on the grid: the first c_X at which the occupancy grid, fed the "
+                     "true distances along the oracle's paths, reaches X (its ISM labels a "
+                     "disk only where measurements overlap: what those paths give on the grid "
+                     "the runs are scored on).")
     if result.unsafe_runs:
         notes.append(f"DEFECT: {len(result.unsafe_runs)} run(s) came closer than "
                      f"{100 * SAFETY_DISTANCE_M:g} cm to a true edge or left the plate.")
@@ -154,6 +172,7 @@ def result_json(result: BenchmarkResult) -> dict[str, Any]:
         "resumed_runs": result.resumed, "targets": list(result.targets),
         "table": {s: result.summaries[s].to_json() for s in result.strategies},
         "oracle": {_key(t): o.to_json() for t, o in result.oracle.items()},
+        "oracle_grid": {_key(t): c for t, c in result.oracle_grid.items()},
         "thesis": {"source": source,
                    "rows": {s: {_key(t): {"mean_m": m, "std_m": sd} for t, (m, sd) in row.items()}
                             for s, row in thesis.items()}},
