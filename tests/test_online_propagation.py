@@ -215,3 +215,28 @@ def test_the_factor_graph_learns_the_distance_scale_through_the_sensor_offset():
     while run.maps.bound_scale < 1.0:
         assert run.session.widen_bound()
     assert not run.session.widen_bound()
+
+
+def test_tracker_fixes_give_the_particle_robot_its_length_scale():
+    """The particle robot carries its sensor at the rotation centre: no length the wheels
+    do not scale, so κ only follows the odometry's 5 % prior (σ_κ ≈ 0.04). A tracker pose
+    every 100 measurements (backend.tracker_fix_every; 3 in this 4 m run) is one: on the
+    default plate, combined mismatch, seed 2, κ̂ 0.8969 ± 0.0084 (c_g −0.22 %), ATE 0.36 cm
+    and corners 0.59 cm, against 0.8864 ± 0.0414 (c_g −1.4 %), 2.05 and 3.86 cm without."""
+    base = {**MISMATCH, "seed": 2, "backend.kind": "factor-graph", "explorer.max_distance": 4.0}
+    runs = {}
+    for every in (0, 100):
+        cfg = Config().replace(**base, **{"backend.tracker_fix_every": every})
+        run = build(cfg)
+        runs[every] = (run, result_of(run, run.explorer.run()))
+    true_cg = a0_group_velocity(cfg, PropagationParams(0.92, 0.0052))
+    run, result = runs[100]
+    kappa, sigma = run.session.echo_scale()
+    assert run.localizer.fixes >= 2 and sigma <= 0.012
+    assert result.to_json()["propagation"]["a0_group_velocity_m_s"] == pytest.approx(
+        true_cg, rel=0.01)
+    assert result.slam["ate_raw_m"] <= 0.01 and result.slam["corner_raw_m"] <= 0.015
+    assert result.min_edge_distance_m >= 0.05
+    blind, blind_result = runs[0]
+    assert blind.localizer.fixes == 0 and blind.session.echo_scale()[1] >= 0.03
+    assert blind_result.slam["corner_raw_m"] > result.slam["corner_raw_m"]

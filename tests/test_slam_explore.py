@@ -188,3 +188,64 @@ def test_too_short_outliers_that_veto_as_a_minority_lose_their_votes():
     assert sorted(run.maps.clearance.unvoted_tags) == [64, 69]
     assert all(run.maps.mapper.observations[k].first_echo is None for k in (64, 69))
     assert result.min_edge_distance_m > 0.1
+
+
+class _Tracker:
+    """A tracker that sees the sensor at (x, y) with heading yaw, or has lost it (NaN)."""
+
+    def __init__(self, xy, yaw):
+        self.xy, self.yaw = np.asarray(xy, dtype=float), float(yaw)
+
+    def sensor_xy(self):
+        return self.xy
+
+    def heading(self):
+        return self.yaw
+
+
+def test_the_slam_localizer_hands_the_backend_a_tracker_fix_every_nth_measurement():
+    """backend.tracker_fix_every = N: measurements 0, N, 2N, … (the first at the start)
+    carry the tracked robot pose (the sensor's position less its offset along the tracked
+    heading); a lost tracker gives none; N = 0 never reads the tracker."""
+    from explorer.engine.localizers import SlamLocalizer
+
+    class Session:
+        offset = np.array([0.32, 0.0])
+
+        def __init__(self):
+            self.fed, self.index = [], -1
+
+        def current_pose(self):
+            return np.zeros(3)
+
+        def sensor_xy(self, pose):
+            return sensor_position(pose, self.offset)
+
+        def add(self, u, echoes, ext=None):
+            self.fed.append(ext)
+            self.index += 1
+            return np.zeros(3)
+
+    class Odometry:
+        def increment(self):
+            return np.zeros(3)
+
+    class Mapper:
+        def within_reach(self, xy):
+            return True
+
+    yaw = np.pi / 2
+    session = Session()
+    loc = SlamLocalizer(session, Odometry(), Mapper(), False, _Tracker([1.0, 0.5], yaw), 3)
+    for _ in range(7):
+        loc.locate(None, 0.0)
+    fixes = [k for k, ext in enumerate(session.fed) if ext is not None]
+    assert fixes == [0, 3, 6] and loc.fixes == 3
+    np.testing.assert_allclose(session.fed[3], [1.0, 0.5 - 0.32, yaw], atol=1e-12)
+    lost = SlamLocalizer(Session(), Odometry(), Mapper(), False,
+                         _Tracker([np.nan, np.nan], yaw), 1)
+    lost.locate(None, 0.0)
+    assert lost.session.fed == [None] and lost.fixes == 0
+    never = SlamLocalizer(Session(), Odometry(), Mapper(), False, None, 0)
+    never.locate(None, 0.0)
+    assert never.session.fed == [None]

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from explorer.engine.parts import Fix
 from explorer.engine.safeguard import Safeguard
+from ugw_slam.core.geometry import robot_position
 from ugw_slam.estimation.base import heard_echoes
 from ugw_slam.estimation.session import SlamSession
 from ugw_slam.mapping.mapper import PlateMapper
@@ -77,14 +78,20 @@ class TrackerLocalizer:
 
 class SlamLocalizer:
     """Poses of a SLAM session fed by wheel odometry and the echoes (`further`: the second
-    echo too); a belief the maps could not grow to hold (`PlateMapper.within_reach`) → stop."""
+    echo too), and with a `tracker` the tracked pose on measurements 0, `fix_every`,
+    2·`fix_every`, … (one the tracker has lost is skipped); a belief the maps could not
+    grow to hold
+    (`PlateMapper.within_reach`) → stop."""
 
     def __init__(self, session: SlamSession, odometry: Odometry, mapper: PlateMapper,
-                 further: bool) -> None:
+                 further: bool, tracker: Tracker | None = None, fix_every: int = 0) -> None:
         self.session = session
         self.odometry = odometry
         self.mapper = mapper
         self.further = further
+        self.tracker = tracker if fix_every > 0 else None
+        self.fix_every = fix_every
+        self.fixes = 0
         self.pose = session.current_pose()
         self.sensor_xy = session.sensor_xy(self.pose)
 
@@ -92,11 +99,21 @@ class SlamLocalizer:
         """Every detected echo goes to the backend: its own association, gate and robust
         kernel judge it (docs/decisions.md, "SLAM session")."""
         pose = self.session.add(self.odometry.increment(),
-                                heard_echoes(observation, self.further))
+                                heard_echoes(observation, self.further), self._fix())
         self._believe(pose)
         if not self.mapper.within_reach(self.sensor_xy):
             return Fix(self.sensor_xy, stop=STOP_OFF_GRID)
         return Fix(self.sensor_xy, pose_index=self.session.index)
+
+    def _fix(self) -> FloatArray | None:
+        """The tracked robot pose (x, y, yaw) when this measurement is due one, else None."""
+        if self.tracker is None or (self.session.index + 1) % self.fix_every:
+            return None
+        xy, yaw = np.asarray(self.tracker.sensor_xy(), dtype=float), self.tracker.heading()
+        if not (np.all(np.isfinite(xy)) and np.isfinite(yaw)):
+            return None
+        self.fixes += 1
+        return np.array([*robot_position(xy, yaw, self.session.offset), yaw])
 
     def _believe(self, pose: FloatArray) -> None:
         self.pose = np.asarray(pose, dtype=float)

@@ -97,7 +97,8 @@ def build(config: Config, *, observer: Callable[[LoopState], None] | None = None
     else:
         odometry = SimulatedOdometry(world)
         session = SlamSession(slam_config(config, world), world.robot.pose, maps)
-        localizer = SlamLocalizer(session, odometry, maps.mapper, config.backend.further_echoes)
+        localizer = SlamLocalizer(session, odometry, maps.mapper, config.backend.further_echoes,
+                                  raw.tracker, config.backend.tracker_fix_every)
         mover = SimulatedMover(world, localizer, odometry)
     if strategy is None:
         prior = world.prior_map() if config.explorer.strategy == "prior" else None

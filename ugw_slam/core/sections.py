@@ -300,6 +300,11 @@ class BackendConfig(_Section):
                                       doc="AR-tag / tracker position std [m]")
     external_yaw_sigma_deg: float = _num(1.0, 0.0, 180.0, lo_open=True,
                                          doc="AR-tag / tracker heading std [deg]")
+    tracker_fix_every: int = _num(0, 0, 1_000_000,
+                                  doc="SLAM mode: give the backend the tracker's pose on "
+                                      "measurements 0, N, 2N, …: a length and world frame "
+                                      "the echoes and wheels lack (an AR-tag camera that "
+                                      "sees the crawler now and then); 0: never")
     plate_prior_sigma: float = _num(0.05, 0.0, 10.0, lo_open=True,
                                     doc="std of the initial edge offsets r_k [m]")
     plate_prior_theta_sigma_deg: float = _num(3.0, 0.0, 90.0, lo_open=True,
