@@ -233,6 +233,8 @@ def test_tracker_fixes_give_the_particle_robot_its_length_scale():
     run, result = runs[100]
     kappa, sigma = run.session.echo_scale()
     assert run.localizer.fixes >= 2 and sigma <= 0.012
+    assert result.tracker_fixes == run.localizer.fixes
+    assert result.to_json()["tracker_fixes"] == run.localizer.fixes
     assert result.to_json()["propagation"]["a0_group_velocity_m_s"] == pytest.approx(
         true_cg, rel=0.01)
     assert result.slam["ate_raw_m"] <= 0.01 and result.slam["corner_raw_m"] <= 0.015

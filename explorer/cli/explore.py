@@ -114,7 +114,9 @@ def run(args: argparse.Namespace, config: Config, out: Path) -> int:
               + ("n/a" if corner is None else f"{corner * 100:.1f} cm")
               + f" (world frame); after SE(2) alignment {data['ate_rmse_aligned_m'] * 100:.1f}"
               + " cm, " + ("n/a" if aligned is None else f"{aligned * 100:.1f} cm")
-              + f"; {result.rebuilds} map rebuilds; wrote trajectory.tum, trajectory_true.tum")
+              + f"; {result.rebuilds} map rebuilds"
+              + (f"; {result.tracker_fixes} tracker fixes" if result.tracker_fixes else "")
+              + "; wrote trajectory.tum, trajectory_true.tum")
     prop = data.get("propagation") or {}
     online = prop.get("online", {})
     if prop.get("a0_group_velocity_m_s") is not None and online.get("skipped_because") is None:

@@ -67,6 +67,8 @@ class ExplorationResult:
     slam: dict[str, float] | None = None
     rebuilds: int = 0
     reseeds: int = 0
+    #: tracker poses the SLAM backend was given (backend.tracker_fix_every)
+    tracker_fixes: int = 0
     #: the heading the robot was set down with [deg, plate frame]; None when not known
     start_heading_deg: float | None = None
     #: the propagation model of the run and its online estimates (`OnlinePropagation.report`)
@@ -102,6 +104,7 @@ class ExplorationResult:
                 "ate_rmse_aligned_m": self.slam["ate_m"],
                 "max_corner_error_aligned_m": _finite_or_none(self.slam["corner_m"]),
                 "map_rebuilds": self.rebuilds, "landmark_reseeds": self.reseeds,
+                "tracker_fixes": self.tracker_fixes,
                 "trajectory": {"frame": "world", "pose": "robot (x, y, yaw)",
                                "estimate": self.trajectory_estimate,
                                "true": self.trajectory_true}})
@@ -154,6 +157,7 @@ class ExplorationResult:
             trajectory_true=get("trajectory.true", _rows) if trajectory else None,
             slam=slam, rebuilds=get("map_rebuilds", int, 0),
             reseeds=get("landmark_reseeds", int, 0),
+            tracker_fixes=get("tracker_fixes", int, 0),
             start_heading_deg=get("start_heading_deg", _optional_number, None),
             propagation=get("propagation", dict, None))
 

@@ -135,7 +135,9 @@ def result_of(run: SimulatedRun, log: RunLog) -> ExplorationResult:
             poses, true = poses[:n], true[:n]
         result = replace(result, trajectory_estimate=poses.tolist(),
                          trajectory_true=true.tolist(), rebuilds=run.session.rebuilds,
-                         reseeds=run.session.reseeds)
+                         reseeds=run.session.reseeds,
+                         tracker_fixes=(run.localizer.fixes
+                                        if isinstance(run.localizer, SlamLocalizer) else 0))
         if len(poses) >= 2:
             result.slam = slam_errors(poses, true, result.plate_estimate, world.plate)
     return result
