@@ -237,4 +237,3 @@ def test_the_echoes_distance_scale_is_estimated_through_the_sensor_offset(seed: 
     particle = FactorGraphBackend(CFG, (0.0, 0.0), still.start, echo_scale_sigma=0.15)
     run(particle, plate, still)
     assert particle.echo_scale()[1] >= 0.04
-

@@ -80,8 +80,7 @@ class SlamLocalizer:
     """Poses of a SLAM session fed by wheel odometry and the echoes (`further`: the second
     echo too), and with a `tracker` the tracked pose on measurements 0, `fix_every`,
     2·`fix_every`, … (one the tracker has lost is skipped); a belief the maps could not
-    grow to hold
-    (`PlateMapper.within_reach`) → stop."""
+    grow to hold (`PlateMapper.within_reach`) → stop."""
 
     def __init__(self, session: SlamSession, odometry: Odometry, mapper: PlateMapper,
                  further: bool, tracker: Tracker | None = None, fix_every: int = 0) -> None:

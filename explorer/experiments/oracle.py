@@ -33,6 +33,7 @@ from ugw_slam.core.geometry import Plate, as_points, plate_to_world
 from ugw_slam.evaluation.coverage import coverage
 from ugw_slam.mapping.grid import GridSpec
 from ugw_slam.mapping.mapper import occupancy_grid
+from ugw_slam.simulation.dataset import true_plate
 
 FloatArray = NDArray[np.float64]
 
@@ -329,8 +330,7 @@ def grid_trace(plate: Plate, points: ArrayLike, config: Config) -> FloatArray:
     spec = GridSpec((x0, y0), cell, (int(np.ceil((y1 - y0) / cell)),
                                      int(np.ceil((x1 - x0) / cell))))
     grid = occupancy_grid(spec, config.mapping)
-    edges = DiskCoverageRaster(plate, cell)
-    d = np.maximum(edges.edge_distance(p), 0.0)
+    d = np.maximum(plate.signed_distance(p), 0.0)
     repeats = np.ones(len(p), dtype=int)
     repeats[0] = config.explorer.bootstrap_measurements
     out = np.zeros(len(p))
@@ -349,7 +349,7 @@ def grid_bounds(config: Config, bound: dict[float, OracleResult]) -> dict[float,
     better, but the disk bound's paths already follow the plate's medial axis."""
     if not bound:
         return {}
-    plate = _plate(config)
+    plate = true_plate(config)
     step = config.explorer.measure_step
     traces = []
     for res in bound.values():
@@ -362,11 +362,6 @@ def grid_bounds(config: Config, bound: dict[float, OracleResult]) -> dict[float,
     return out
 
 
-def _plate(config: Config) -> Plate:
-    pc = config.plate
-    return Plate.rectangle(pc.width, pc.height, np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))
-
-
 def oracle_from_config(config: Config, targets: tuple[float, ...] = ORACLE_TARGETS, *,
                        margin: float | None = None) -> dict[float, OracleResult]:
     """The bound on the configured plate and start, for each target.
@@ -375,7 +370,7 @@ def oracle_from_config(config: Config, targets: tuple[float, ...] = ORACLE_TARGE
     sensor cannot be required to keep more than it starts with).
     """
     pc = config.plate
-    plate = _plate(config)
+    plate = true_plate(config)
     start = plate_to_world([[config.explorer.start_x, config.explorer.start_y]],
                            np.deg2rad(pc.angle_deg), (pc.x0, pc.y0))[0]
     if margin is None:
